@@ -1,0 +1,103 @@
+"""The one exception tree of the runtime.
+
+AgentRuntimeError
+├── ConfigError                 bad option values, unknown names
+│   ├── UnknownEnvironment
+│   └── UnknownPolicy
+├── MissingDependency           an optional extra is not installed
+├── PromptTemplateError         a template slot is missing or a prompt file is absent
+├── PlanParseError              model text is not a usable plan (returned, never raised by parse)
+│   ├── MalformedOutput         not JSON / not the plan shape
+│   ├── EmptyPlan               the plan list is empty
+│   └── InvalidAction           first action id out of range, wrong type, or name mismatch
+├── BackendError                a model backend failed after its retries
+└── ResultsError                a results directory cannot be resumed or written
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+
+class AgentRuntimeError(Exception):
+    """Base class of every error this package raises on purpose."""
+
+
+class ConfigError(AgentRuntimeError, ValueError):
+    """An option or configuration value is invalid."""
+
+
+def _unknown_message(kind: str, name: str, known: Iterable[str]) -> str:
+    known_sorted = sorted(known)
+    hint = difflib.get_close_matches(name, known_sorted, n=1)
+    did_you_mean = f" Did you mean {hint[0]!r}?" if hint else ""
+    return f"unknown {kind} {name!r}.{did_you_mean} Registered: {', '.join(known_sorted)}"
+
+
+class UnknownEnvironment(ConfigError):
+    """An environment name or id is not registered."""
+
+    def __init__(self, name: str, known: Iterable[str]) -> None:
+        super().__init__(_unknown_message("environment", name, known))
+        self.name = name
+
+
+class UnknownPolicy(ConfigError):
+    """A policy name is not registered."""
+
+    def __init__(self, name: str, known: Iterable[str]) -> None:
+        super().__init__(_unknown_message("policy", name, known))
+        self.name = name
+
+
+class MissingDependency(AgentRuntimeError, ImportError):
+    """An optional dependency is absent; the message names the extra to install."""
+
+    def __init__(self, module: str, extra: str) -> None:
+        super().__init__(
+            f"{module!r} is not installed; install it with: pip install 'infuser-runtime[{extra}]'"
+        )
+        self.module = module
+        self.extra = extra
+
+
+class PromptTemplateError(AgentRuntimeError):
+    """A prompt template is missing or a slot was not filled."""
+
+
+class PlanParseError(AgentRuntimeError):
+    """Model text that is not a usable plan. The parser returns these; it never raises them."""
+
+    kind = "parse_error"
+
+    def __init__(self, message: str, raw_text: str = "") -> None:
+        super().__init__(message)
+        self.message = message
+        self.raw_text = raw_text
+
+
+class MalformedOutput(PlanParseError):
+    """The text is not JSON, or the JSON is not a plan object."""
+
+    kind = "malformed"
+
+
+class EmptyPlan(PlanParseError):
+    """`executable_plan` is an empty list (EmbodiedBench ends the episode on it)."""
+
+    kind = "empty_plan"
+
+
+class InvalidAction(PlanParseError):
+    """The first action is unusable: id out of range, non-integer, or a rejected name."""
+
+    kind = "invalid_action"
+
+
+class BackendError(AgentRuntimeError):
+    """A model backend failed (after its retries)."""
+
+
+class ResultsError(AgentRuntimeError):
+    """A results directory is inconsistent with the requested run."""

@@ -1,0 +1,212 @@
+"""EmbodiedBench prompt assembly (first call, replanning, chat-history mode) from `prompts/`.
+
+Every string comes from the data files under `prompts/`; this module only assembles them in the
+order EmbodiedBench's `planner/vlm_planner.py::process_prompt` does (ENV_REFERENCE §1.2).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from agent_runtime.actions import ActionSpace
+from agent_runtime.errors import ConfigError, PromptTemplateError
+from agent_runtime.resources import read_json, read_text
+
+PromptVariant = Literal["eb", "infuser"]
+ImagePosition = Literal["before", "after"]
+
+# Prompt families by benchmark: where the system prompts and in-context examples live.
+PROMPT_FAMILIES: dict[str, dict[str, str]] = {
+    "eb_habitat": {
+        "eb": "eb_habitat/system_prompt.txt",
+        "infuser": "eb_habitat/infuser_system_prompt.txt",
+        "examples": "eb_habitat/habitat_examples.json",
+    },
+}
+
+
+@dataclass(frozen=True)
+class HistoryEntry:
+    """One executed env step as the prompt shows it."""
+
+    action_id: int
+    feedback: str
+
+
+@dataclass(frozen=True)
+class PromptOptions:
+    variant: PromptVariant = "eb"
+    n_shot: int = 10
+    language_only: bool = False
+    chat_history: bool = False
+    env_feedback: bool = True
+    image_position: ImagePosition = "before"
+    # Appended after the EB text when set; off by default so prompts stay byte-exact.
+    include_observation_text: bool = False
+
+    def __post_init__(self) -> None:
+        if self.variant not in ("eb", "infuser"):
+            raise ConfigError(f"prompt variant must be 'eb' or 'infuser', got {self.variant!r}")
+        if self.image_position not in ("before", "after"):
+            raise ConfigError(f"image_position must be 'before' or 'after', got {self.image_position!r}")
+        if self.n_shot < 0:
+            raise ConfigError(f"n_shot must be >= 0, got {self.n_shot}")
+
+
+@dataclass
+class ChatTurn:
+    """A finished user/assistant exchange, kept for `chat_history` mode."""
+
+    user_text: str
+    image_url: str | None
+    assistant_text: str
+
+
+def _fill(template: str, **slots: Any) -> str:
+    try:
+        return template.format(**slots)
+    except (KeyError, IndexError) as exc:
+        raise PromptTemplateError(f"template slot {exc} was not provided") from exc
+
+
+def prompt_sha256(text: str) -> str:
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+@dataclass
+class EBPromptBuilder:
+    """Renders EmbodiedBench prompts for one benchmark family and one set of options."""
+
+    family: str = "eb_habitat"
+    options: PromptOptions = field(default_factory=PromptOptions)
+
+    def __post_init__(self) -> None:
+        if self.family not in PROMPT_FAMILIES:
+            raise ConfigError(
+                f"no prompt family {self.family!r}; known: {', '.join(sorted(PROMPT_FAMILIES))}"
+            )
+        files = PROMPT_FAMILIES[self.family]
+        self._system = read_text("prompts", files[self.options.variant])
+        self._examples: list[str] = list(read_json("prompts", files["examples"]))
+        strings: dict[str, Any] = dict(read_json("prompts", "eb/assembly.json"))
+        if self.options.variant == "infuser":
+            strings.update(read_json("prompts", "eb/infuser_overrides.json"))
+        self._s = strings
+
+    # -- pieces -----------------------------------------------------------------------------
+    def _examples_block(self, replan: bool) -> str:
+        header = self._s["example_replan" if replan else "example_first"]
+        shots = self._examples[: self.options.n_shot]
+        return self._s["example_separator"].join(
+            _fill(header, index=i, example=x) for i, x in enumerate(shots)
+        )
+
+    def _system_prompt(self, actions: ActionSpace, replan: bool) -> str:
+        listing = actions.eb_listing()
+        if self._s.get("action_list_strip_leading_newline"):
+            listing = listing.removeprefix("\n")
+        return _fill(
+            self._system,
+            max_action_id=actions.max_id,
+            action_list=listing,
+            examples=self._examples_block(replan),
+        )
+
+    def _history_block(self, actions: ActionSpace, history: Sequence[HistoryEntry]) -> str:
+        key = "history_step_feedback" if self.options.env_feedback else "history_step"
+        steps = "".join(
+            _fill(
+                self._s[key],
+                step=k,
+                action_id=h.action_id,
+                action_name=actions[h.action_id],
+                feedback=h.feedback,
+            )
+            for k, h in enumerate(history)
+        )
+        return self._s["history_header"] + steps
+
+    def _replan_closing(self, instruction: str, actions: ActionSpace) -> str:
+        mode = "language" if self.options.language_only else "vision"
+        key = f"replan_closing_{mode}"
+        if self.options.chat_history and self.options.language_only:
+            key = "chat_replan_closing_language"
+        closing = _fill(self._s[key], instruction=instruction, max_action_id=actions.max_id)
+        if not self.options.env_feedback:
+            closing = closing.replace(self._s["no_feedback_omits"], "")
+        return closing
+
+    # -- public -----------------------------------------------------------------------------
+    def render_text(
+        self,
+        instruction: str,
+        actions: ActionSpace,
+        history: Sequence[HistoryEntry] = (),
+        chat_turn_index: int = 0,
+    ) -> str:
+        """The prompt text of one call.
+
+        `chat_turn_index` > 0 renders a follow-up turn of `chat_history` mode, which carries only
+        the instruction, history and closing (the system prompt is in the first turn).
+        """
+        instr = instruction.rstrip(".")
+        mode = "language" if self.options.language_only else "vision"
+        if self.options.chat_history and chat_turn_index > 0:
+            return (
+                _fill(self._s["chat_instruction"], instruction=instr)
+                + self._history_block(actions, history)
+                + self._replan_closing(instr, actions)
+            )
+        if not history:
+            return (
+                self._system_prompt(actions, replan=False)
+                + _fill(self._s["instruction"], instruction=instr)
+                + _fill(self._s[f"first_closing_{mode}"], max_action_id=actions.max_id)
+            )
+        return (
+            self._system_prompt(actions, replan=True)
+            + _fill(self._s["instruction"], instruction=instr)
+            + self._history_block(actions, history)
+            + self._replan_closing(instr, actions)
+        )
+
+    def user_message(self, text: str, image_url: str | None) -> dict[str, Any]:
+        """One OpenAI-format user message; the image goes before the text unless configured."""
+        parts: list[dict[str, Any]] = [{"type": "text", "text": text}]
+        if image_url is not None and not self.options.language_only:
+            image = {"type": "image_url", "image_url": {"url": image_url}}
+            if self.options.image_position == "before":
+                parts.insert(0, image)
+            else:
+                parts.append(image)
+        return {"role": "user", "content": parts}
+
+    def messages(
+        self,
+        instruction: str,
+        actions: ActionSpace,
+        history: Sequence[HistoryEntry] = (),
+        image_url: str | None = None,
+        previous_turns: Sequence[ChatTurn] = (),
+        observation_text: str | None = None,
+    ) -> tuple[list[dict[str, Any]], str]:
+        """The chat messages of one call and the text of its (last) user turn.
+
+        EmbodiedBench sends no system message: the whole prompt is one user message, or in
+        `chat_history` mode the running conversation.
+        """
+        turns = previous_turns if self.options.chat_history else ()
+        text = self.render_text(instruction, actions, history, chat_turn_index=len(turns))
+        if self.options.include_observation_text and observation_text:
+            text = f"{text}\n\n## Current observation: {observation_text}"
+        msgs: list[dict[str, Any]] = []
+        for turn in turns:
+            msgs.append(self.user_message(turn.user_text, turn.image_url))
+            msgs.append(
+                {"role": "assistant", "content": [{"type": "text", "text": turn.assistant_text}]}
+            )
+        msgs.append(self.user_message(text, image_url))
+        return msgs, text

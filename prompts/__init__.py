@@ -1,0 +1,1 @@
+"""Prompt templates and in-context examples, shipped as package data."""
