@@ -1,0 +1,1 @@
+"""Symbolic EB-Habitat (EmbodiedBench Language Rearrangement) and the real-simulator wrapper."""
