@@ -1,0 +1,65 @@
+"""Environment names the CLI accepts, resolved to gymnasium ids without importing adapters here.
+
+Adapters register themselves when their package is imported; `make_env` asks gymnasium for
+`"<module>:<id>"`, which imports that module first, so the core never imports an adapter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium
+
+from agent_runtime.errors import ConfigError, UnknownEnvironment
+
+HABITAT_SPLITS = (
+    "base",
+    "common_sense",
+    "complex_instruction",
+    "spatial_relationship",
+    "visual_appearance",
+    "long_horizon",
+)
+
+
+@dataclass(frozen=True)
+class EnvInfo:
+    env_id: str
+    module: str
+    prompt_family: str
+    splits: tuple[str, ...]
+    episodes_per_split: int
+
+
+ENVS: dict[str, EnvInfo] = {
+    "EB-Habitat-v0": EnvInfo("EB-Habitat-v0", "adapters", "eb_habitat", HABITAT_SPLITS, 50),
+    "EB-Habitat-Real-v0": EnvInfo("EB-Habitat-Real-v0", "adapters", "eb_habitat", HABITAT_SPLITS, 50),
+}
+ALIASES: dict[str, str] = {"habitat": "EB-Habitat-v0", "habitat-real": "EB-Habitat-Real-v0"}
+
+
+def known_names() -> list[str]:
+    return sorted([*ALIASES, *ENVS])
+
+
+def resolve_env(name: str) -> EnvInfo:
+    env_id = ALIASES.get(name, name)
+    if env_id not in ENVS:
+        raise UnknownEnvironment(name, known_names())
+    return ENVS[env_id]
+
+
+def make_env(name: str, **kwargs: Any) -> gymnasium.Env[Any, Any]:
+    info = resolve_env(name)
+    return gymnasium.make(f"{info.module}:{info.env_id}", **kwargs)
+
+
+def episode_ids(info: EnvInfo, count: int, split: str = "all") -> list[str]:
+    """`<split>/<index>` ids; with split 'all', splits take turns so every split is covered."""
+    if split == "all":
+        splits = info.splits
+        return [f"{splits[i % len(splits)]}/{i // len(splits)}" for i in range(count)]
+    if split not in info.splits:
+        raise ConfigError(f"unknown split {split!r} for {info.env_id}; known: {', '.join(info.splits)}, all")
+    return [f"{split}/{i}" for i in range(count)]

@@ -1,0 +1,59 @@
+"""Policies by name, imported lazily (like `gymnasium.make`): `make_policy("expert")`."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from agent_runtime.errors import UnknownPolicy
+from agent_runtime.policies.base import (
+    Generation,
+    GenerationRequest,
+    Policy,
+    PolicyContext,
+    Usage,
+)
+
+# name -> "module:factory"; factories take keyword options.
+REGISTRY: dict[str, str] = {
+    "expert": "agent_runtime.policies.expert:ExpertPolicy",
+    "random": "agent_runtime.policies.random_policy:RandomPolicy",
+    "openai": "agent_runtime.policies.openai_compat:OpenAIPolicy",
+    "replay": "agent_runtime.policies.replay:ReplayPolicy",
+}
+
+
+def registered() -> list[str]:
+    return sorted("replay:FILE" if n == "replay" else n for n in REGISTRY)
+
+
+def make_policy(spec: str, inject_failures: float = 0.0, **options: Any) -> Policy:
+    """Build a policy from `spec` ('expert', 'random', 'openai', 'replay:FILE')."""
+    name, _, arg = spec.partition(":")
+    if name not in REGISTRY or (name == "replay") != bool(arg):
+        raise UnknownPolicy(spec, registered())
+    module_name, _, attr = REGISTRY[name].partition(":")
+    factory = getattr(importlib.import_module(module_name), attr)
+    if name == "replay":
+        policy: Policy = factory(arg)
+    elif name == "openai":
+        policy = factory(**options)
+    else:
+        policy = factory()
+    if inject_failures > 0:
+        from agent_runtime.policies.inject import InjectPolicy
+
+        policy = InjectPolicy(policy, inject_failures)
+    return policy
+
+
+__all__ = [
+    "Generation",
+    "GenerationRequest",
+    "Policy",
+    "PolicyContext",
+    "REGISTRY",
+    "Usage",
+    "make_policy",
+    "registered",
+]

@@ -1,0 +1,72 @@
+"""The policy protocol: one async call from chat messages (+ constraint) to completion text."""
+
+from __future__ import annotations
+
+import hashlib
+import random
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+from agent_runtime.actions import ActionSpace
+from agent_runtime.prompting import HistoryEntry
+
+
+@dataclass
+class Usage:
+    prompt_tokens: int = 0
+    completion_tokens: int = 0
+    cached_tokens: int = 0
+
+
+@dataclass
+class PolicyContext:
+    """What a scripted policy may know about the episode (a model sees only the messages)."""
+
+    episode_id: str
+    instruction: str
+    actions: ActionSpace
+    history: Sequence[HistoryEntry]
+    planner_step: int
+    language_only: bool
+    expert: Callable[[], list[int]] | None = None
+    seed: int = 0
+
+    def rng(self, salt: str = "") -> random.Random:
+        """A generator fixed by (seed, episode, call, salt): same draws at any concurrency."""
+        key = f"{self.seed}:{self.episode_id}:{self.planner_step}:{salt}".encode()
+        return random.Random(int.from_bytes(hashlib.sha256(key).digest()[:8], "big"))
+
+
+@dataclass
+class GenerationRequest:
+    messages: list[dict[str, Any]]
+    response_schema: dict[str, Any] | None = None
+    schema_name: str = "embodied_planning"
+    temperature: float = 0.0
+    max_tokens: int = 2048
+    context: PolicyContext | None = None
+
+
+@dataclass
+class Generation:
+    text: str
+    usage: Usage | None = None
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Policy(Protocol):
+    name: str
+
+    async def generate(self, request: GenerationRequest) -> Generation: ...
+
+    async def aclose(self) -> None: ...
+
+
+def require_context(request: GenerationRequest, policy: str) -> PolicyContext:
+    if request.context is None:
+        from agent_runtime.errors import ConfigError
+
+        raise ConfigError(f"the {policy!r} policy needs the episode context")
+    return request.context

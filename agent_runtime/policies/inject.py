@@ -1,0 +1,97 @@
+"""`inject`: failure injection around any policy (`--inject-failures RHO`).
+
+With probability RHO per plan, one action of the inner policy's plan is replaced by a plausible
+wrong one, following the INFUSER failure taxonomy (paper appendix C / the failure-candidate
+prompt): a wrong object, a missing prerequisite (the navigation before an interaction goes
+elsewhere), a wrong receptacle, or a repeated state change. The result is serialised again as
+plan JSON, so it goes through the same parser; what was injected is reported in the metadata.
+"""
+
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass
+
+from agent_runtime.actions import ActionSpace
+from agent_runtime.errors import ConfigError
+from agent_runtime.parsing import parse_plan
+from agent_runtime.plan_text import plan_text
+from agent_runtime.policies.base import Generation, GenerationRequest, Policy, require_context
+
+PICK, PLACE, NAV = "pick up the ", "place at the ", "navigate to the "
+STATE_CHANGES = (PICK, PLACE, "open the ", "close the ")
+KINDS = ("wrong_object", "missing_prerequisite", "wrong_receptacle", "repeated_state_change")
+
+
+@dataclass(frozen=True)
+class Injection:
+    kind: str
+    index: int
+    original: str
+    replacement: str
+
+
+def _same_prefix_other(name: str, prefix: str, actions: ActionSpace, rng: random.Random) -> str | None:
+    others = [a for a in actions if a.startswith(prefix) and a != name]
+    return rng.choice(others) if others else None
+
+
+def candidates(names: list[str], actions: ActionSpace, rng: random.Random) -> list[Injection]:
+    """Every injection the taxonomy allows on this plan."""
+    out: list[Injection] = []
+    for i, name in enumerate(names):
+        if name.startswith(PICK) and (alt := _same_prefix_other(name, PICK, actions, rng)):
+            out.append(Injection("wrong_object", i, name, alt))
+        if name.startswith(PLACE) and (alt := _same_prefix_other(name, PLACE, actions, rng)):
+            out.append(Injection("wrong_receptacle", i, name, alt))
+        nxt = names[i + 1] if i + 1 < len(names) else ""
+        if name.startswith(NAV) and nxt.startswith(STATE_CHANGES):
+            if alt := _same_prefix_other(name, NAV, actions, rng):
+                out.append(Injection("missing_prerequisite", i, name, alt))
+        if i > 0 and names[i - 1].startswith(STATE_CHANGES) and names[i - 1] != name:
+            out.append(Injection("repeated_state_change", i, name, names[i - 1]))
+    return out
+
+
+class InjectPolicy:
+    name = "inject"
+
+    def __init__(self, inner: Policy, rate: float) -> None:
+        if not 0.0 <= rate <= 1.0:
+            raise ConfigError(f"--inject-failures must be in [0, 1], got {rate}")
+        self.inner = inner
+        self.rate = rate
+        self.name = f"{inner.name}+inject({rate:g})"
+
+    async def generate(self, request: GenerationRequest) -> Generation:
+        gen = await self.inner.generate(request)
+        ctx = require_context(request, "inject")
+        rng = ctx.rng("inject")
+        if rng.random() >= self.rate:
+            return gen
+        parsed = parse_plan(gen.text, ctx.actions)
+        if parsed.plan is None:
+            return gen
+        names = list(parsed.plan.action_names)
+        options = candidates(names, ctx.actions, rng)
+        if not options:
+            return gen
+        kind = rng.choice(sorted({o.kind for o in options}))
+        chosen = rng.choice([o for o in options if o.kind == kind])
+        names[chosen.index] = chosen.replacement
+        ids = [ctx.actions.id_of(n) for n in names]
+        fields = parsed.plan.fields
+        text = plan_text(
+            [i for i in ids if i is not None],
+            ctx.actions,
+            language_only=ctx.language_only,
+            reasoning=fields.get("reasoning_and_reflection", ""),
+            language_plan=fields.get("language_plan"),
+            visual_state=fields.get("visual_state_description", ""),
+        )
+        meta = dict(gen.metadata)
+        meta["injected"] = dict(chosen.__dict__)
+        return Generation(text=text, usage=gen.usage, metadata=meta)
+
+    async def aclose(self) -> None:
+        await self.inner.aclose()

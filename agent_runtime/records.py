@@ -1,0 +1,77 @@
+"""Result records written as JSON lines: one per step, one per episode. Reports are rebuilt from these."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, Field
+
+StepStatus = Literal["ok", "empty_plan", "invalid_output", "policy_error"]
+
+
+class UsageRecord(BaseModel):
+    prompt_tokens: int = 0
+    completion_tokens: int = 0
+    cached_tokens: int = 0
+
+
+class Timings(BaseModel):
+    model_s: float = 0.0
+    env_s: float = 0.0
+    runtime_s: float = 0.0
+
+
+class StepRecord(BaseModel):
+    """One executed action, or one model output that executed nothing."""
+
+    episode_id: str
+    planner_step: int = Field(description="index of the model call in the episode")
+    plan_index: int | None = Field(None, description="position of the action in its plan")
+    env_step: int | None = Field(None, description="0-based env step, None when nothing ran")
+    status: StepStatus
+    prompt_sha256: str
+    # The model's text and parse outcome appear on the first record of each call only.
+    model_text: str | None = None
+    reasoning: str | None = None
+    parse_error: str | None = None
+    parse_error_kind: str | None = None
+    repairs: list[str] = Field(default_factory=list)
+    parse_notes: list[str] = Field(default_factory=list)
+    action_id: int | None = None
+    action_name: str | None = None
+    feedback: str | None = None
+    success: bool | None = None
+    reward: float = 0.0
+    task_progress: float | None = None
+    injected: dict[str, Any] | None = None
+    timings: Timings = Field(default_factory=Timings)
+    usage: UsageRecord | None = None
+
+
+class EpisodeRecord(BaseModel):
+    """Per-episode EmbodiedBench metrics (`episode_<i>_final_res.json`) plus runtime fields."""
+
+    episode_id: str
+    split: str
+    instruction: str
+    success: bool
+    task_success: float
+    task_progress: float
+    num_steps: int
+    planner_steps: int
+    planner_output_error: int
+    num_invalid_actions: int
+    num_invalid_action_ratio: float
+    empty_plan: int
+    reward: float
+    subgoal_reward: float
+    stop_reason: str
+    episode_elapsed_seconds: float
+    failed_actions: int = 0
+    injected_failures: int = 0
+    env: str = ""
+    policy: str = ""
+    usage: UsageRecord = Field(default_factory=UsageRecord)
+    action_outcomes: list[bool] = Field(
+        default_factory=list, description="success flag of each executed action, in order"
+    )
