@@ -1,11 +1,13 @@
 """Environment names the CLI accepts, resolved to gymnasium ids without importing adapters here.
 
-Adapters register themselves when their package is imported; `make_env` asks gymnasium for
-`"<module>:<id>"`, which imports that module first, so the core never imports an adapter.
+Adapters register themselves when their package is imported; `make_env` imports the named
+module at call time and then asks gymnasium for the id, so the core never imports an adapter
+at module level.
 """
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
 from typing import Any
 
@@ -52,7 +54,8 @@ def resolve_env(name: str) -> EnvInfo:
 
 def make_env(name: str, **kwargs: Any) -> gymnasium.Env[Any, Any]:
     info = resolve_env(name)
-    return gymnasium.make(f"{info.module}:{info.env_id}", **kwargs)
+    importlib.import_module(info.module)  # registers the adapter's ids
+    return gymnasium.make(info.env_id, **kwargs)
 
 
 def episode_ids(info: EnvInfo, count: int, split: str = "all") -> list[str]:

@@ -1,0 +1,95 @@
+"""Pure metric functions over episode records."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from agent_runtime.records import EpisodeRecord
+
+
+def error_persistence(outcomes: list[list[bool]]) -> dict[str, float]:
+    """Error-persistence figures of the INFUSER paper (Table 6) from per-episode action outcomes.
+
+    Each inner list is one episode's executed actions in order (True = succeeded).
+    """
+    total_errors = streaks = recovered = terminal = cascades = cascade_len = 0
+    actions = 0
+    for episode in outcomes:
+        n = len(episode)
+        actions += n
+        run = 0
+        for t, ok in enumerate(episode):
+            if not ok:
+                total_errors += 1
+                run += 1
+                if any(episode[j] for j in (t + 1, t + 2) if j < n):
+                    recovered += 1
+                if t >= 0.8 * n:
+                    terminal += 1
+            if ok or t == n - 1:
+                if run:
+                    streaks += 1
+                    if run >= 2:
+                        cascades += 1
+                        cascade_len += run
+                run = 0
+    succeeded = actions - total_errors
+    return {
+        "total_errors": total_errors,
+        "total_streaks": streaks,
+        "avg_streak_length": total_errors / streaks if streaks else 0.0,
+        "recovery_rate": 100.0 * recovered / total_errors if total_errors else 0.0,
+        "terminal_error_rate": 100.0 * terminal / total_errors if total_errors else 0.0,
+        "total_cascades": cascades,
+        "avg_cascade_length": cascade_len / cascades if cascades else 0.0,
+        "step_success_rate": 100.0 * succeeded / actions if actions else 0.0,
+        "avg_failures_per_episode": total_errors / len(outcomes) if outcomes else 0.0,
+    }
+
+
+def _rate(records: Sequence[EpisodeRecord]) -> float:
+    return sum(r.success for r in records) / len(records) if records else 0.0
+
+
+def summarize(
+    records: Sequence[EpisodeRecord], env: str, policy: str, wall_seconds: float, errors: int = 0
+) -> dict[str, Any]:
+    """`summary.json`: success overall and per split, EB metrics averaged, recovery figures."""
+    splits: dict[str, list[EpisodeRecord]] = {}
+    for r in records:
+        splits.setdefault(r.split, []).append(r)
+    steps = sum(r.num_steps for r in records)
+    invalid = sum(r.num_invalid_actions for r in records)
+    with_failures = [r for r in records if r.failed_actions]
+    n = len(records)
+    return {
+        "env": env,
+        "policy": policy,
+        "episodes": n,
+        "success_rate": _rate(records),
+        "task_progress": sum(r.task_progress for r in records) / n if n else 0.0,
+        "splits": {
+            name: {
+                "episodes": len(rs),
+                "success_rate": _rate(rs),
+                "task_progress": sum(r.task_progress for r in rs) / len(rs),
+            }
+            for name, rs in sorted(splits.items())
+        },
+        "parse_errors": sum(r.planner_output_error for r in records),
+        "invalid_outputs": sum(
+            max(0, r.num_invalid_actions - r.failed_actions) for r in records
+        ),
+        "empty_plans": sum(r.empty_plan for r in records),
+        "invalid_action_ratio": invalid / steps if steps else 0.0,
+        "avg_num_steps": steps / n if n else 0.0,
+        "avg_planner_steps": sum(r.planner_steps for r in records) / n if n else 0.0,
+        "failed_actions": sum(r.failed_actions for r in records),
+        "injected_failures": sum(r.injected_failures for r in records),
+        "episodes_with_failures": len(with_failures),
+        "recovered_episodes": sum(r.success for r in with_failures),
+        "error_persistence": error_persistence([r.action_outcomes for r in records]),
+        "episode_errors": errors,
+        "wall_seconds": wall_seconds,
+    }
