@@ -8,7 +8,7 @@ from __future__ import annotations
 from agent_runtime.actions import ActionSpace
 from agent_runtime.envs import make_env, resolve_env
 from agent_runtime.episode import EpisodeConfig, EpisodeResult, run_episode
-from agent_runtime.errors import AgentRuntimeError
+from agent_runtime.errors import AgentRuntimeError, MissingDependency
 from agent_runtime.parsing import ParseResult, parse_plan
 from agent_runtime.policies import make_policy
 from agent_runtime.prompting import EBPromptBuilder, HistoryEntry, PromptOptions
@@ -25,6 +25,7 @@ __all__ = [
     "EpisodeRecord",
     "EpisodeResult",
     "HistoryEntry",
+    "MissingDependency",
     "ParseResult",
     "PromptOptions",
     "StepRecord",
