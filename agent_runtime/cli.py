@@ -28,12 +28,18 @@ log = logging.getLogger("agent_runtime")
 
 
 def _prompt_args(ap: argparse.ArgumentParser) -> None:
-    ap.add_argument("--prompt", choices=("eb", "infuser"), default="eb",
-                    help="prompt variant: EmbodiedBench's (default) or the INFUSER SFT prompt")
+    ap.add_argument(
+        "--prompt",
+        choices=("eb", "infuser"),
+        default="eb",
+        help="prompt variant: EmbodiedBench's (default) or the INFUSER SFT prompt",
+    )
     ap.add_argument("--n-shot", type=int, default=10, help="in-context examples (default 10)")
     ap.add_argument("--language-only", action="store_true", help="text-only prompt, no image")
     ap.add_argument("--chat-history", action="store_true", help="EmbodiedBench chat_history mode")
-    ap.add_argument("--no-env-feedback", action="store_true", help="omit env feedback from the history")
+    ap.add_argument(
+        "--no-env-feedback", action="store_true", help="omit env feedback from the history"
+    )
     ap.add_argument("--image-position", choices=("before", "after"), default="before")
 
 
@@ -58,24 +64,49 @@ def run_parser() -> argparse.ArgumentParser:
     ap.add_argument("--split", default="all", help="one split, or 'all' (splits take turns)")
     ap.add_argument("--concurrency", type=int, default=8, help="episodes in flight (default 8)")
     ap.add_argument("--policy", default="expert", help=f"policy ({', '.join(registered())})")
-    ap.add_argument("--inject-failures", type=float, default=0.0, metavar="RHO",
-                    help="replace one action per plan with a plausible wrong one, with probability RHO")
+    ap.add_argument(
+        "--inject-failures",
+        type=float,
+        default=0.0,
+        metavar="RHO",
+        help="replace one action per plan with a plausible wrong one, with probability RHO",
+    )
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", type=Path, default=None, help="results directory (default runs/<env>-<policy>-<time>)")
-    ap.add_argument("--resume", action="store_true", help="continue --out, skipping finished episodes")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="results directory (default runs/<env>-<policy>-<time>)",
+    )
+    ap.add_argument(
+        "--resume", action="store_true", help="continue --out, skipping finished episodes"
+    )
     ap.add_argument("--model", default=None, help="model name for --policy openai")
-    ap.add_argument("--base-url", default=None, help="OpenAI-compatible base URL, e.g. http://127.0.0.1:8000/v1")
+    ap.add_argument(
+        "--base-url", default=None, help="OpenAI-compatible base URL, e.g. http://127.0.0.1:8000/v1"
+    )
     ap.add_argument("--api-key", default=None, help="API key (default: $OPENAI_API_KEY)")
     ap.add_argument("--timeout", type=float, default=120.0, help="per-request timeout, seconds")
     ap.add_argument("--max-retries", type=int, default=3)
     ap.add_argument("--temperature", type=float, default=0.0)
     ap.add_argument("--max-tokens", type=int, default=2048)
-    ap.add_argument("--schema", choices=("generic", "constrained", "none"), default="generic",
-                    help="response schema: EmbodiedBench's generic one, the per-episode constrained one, or none")
-    ap.add_argument("--max-text-length", type=int, default=None,
-                    help="maxLength on the text fields of the constrained schema")
+    ap.add_argument(
+        "--schema",
+        choices=("generic", "constrained", "none"),
+        default="generic",
+        help="response schema: EmbodiedBench's generic one, the per-episode constrained one, "
+        "or none",
+    )
+    ap.add_argument(
+        "--max-text-length",
+        type=int,
+        default=None,
+        help="maxLength on the text fields of the constrained schema",
+    )
     ap.add_argument("--name-policy", choices=NAME_POLICIES, default="trust-id")
-    ap.add_argument("--no-repair", action="store_true", help="parse like the harness: raw json.loads only")
+    ap.add_argument(
+        "--no-repair", action="store_true", help="parse like the harness: raw json.loads only"
+    )
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     _prompt_args(ap)
     return ap
@@ -105,8 +136,11 @@ def _description(args: argparse.Namespace, env_id: str, ids: list[str]) -> dict[
         "episodes": len(ids),
         "concurrency": args.concurrency,
         "prompt": {
-            "variant": args.prompt, "n_shot": args.n_shot, "language_only": args.language_only,
-            "chat_history": args.chat_history, "env_feedback": not args.no_env_feedback,
+            "variant": args.prompt,
+            "n_shot": args.n_shot,
+            "language_only": args.language_only,
+            "chat_history": args.chat_history,
+            "env_feedback": not args.no_env_feedback,
             "image_position": args.image_position,
         },
         "schema": args.schema,
@@ -121,10 +155,25 @@ def _description(args: argparse.Namespace, env_id: str, ids: list[str]) -> dict[
 def format_summary(summary: dict[str, Any], out_dir: Path) -> str:
     rows = [("split", "episodes", "success", "progress")]
     for name, s in summary["splits"].items():
-        rows.append((name, str(s["episodes"]), f"{s['success_rate']:.3f}", f"{s['task_progress']:.3f}"))
-    rows.append(("all", str(summary["episodes"]), f"{summary['success_rate']:.3f}", f"{summary['task_progress']:.3f}"))
+        rows.append(
+            (name, str(s["episodes"]), f"{s['success_rate']:.3f}", f"{s['task_progress']:.3f}")
+        )
+    rows.append(
+        (
+            "all",
+            str(summary["episodes"]),
+            f"{summary['success_rate']:.3f}",
+            f"{summary['task_progress']:.3f}",
+        )
+    )
     widths = [max(len(r[i]) for r in rows) for i in range(4)]
-    lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths, strict=True))) for r in rows]
+    lines = [
+        "  ".join(
+            c.ljust(w) if i == 0 else c.rjust(w)
+            for i, (c, w) in enumerate(zip(r, widths, strict=True))
+        )
+        for r in rows
+    ]
     lines.insert(1, "  ".join("-" * w for w in widths))
     lines.insert(len(lines) - 1, "  ".join("-" * w for w in widths))
     ep = summary["error_persistence"]
@@ -132,13 +181,18 @@ def format_summary(summary: dict[str, Any], out_dir: Path) -> str:
         "",
         f"env {summary['env']}  policy {summary['policy']}  wall {summary['wall_seconds']:.1f}s",
         f"failed actions {summary['failed_actions']} (injected {summary['injected_failures']}), "
-        f"recovery rate {ep['recovery_rate']:.1f}%, episodes with failures {summary['episodes_with_failures']}, "
+        f"recovery rate {ep['recovery_rate']:.1f}%, "
+        f"episodes with failures {summary['episodes_with_failures']}, "
         f"of which succeeded {summary['recovered_episodes']}",
         f"parse errors {summary['parse_errors']}, invalid outputs {summary['invalid_outputs']}, "
-        f"empty plans {summary['empty_plans']}, invalid action ratio {summary['invalid_action_ratio']:.3f}",
+        f"empty plans {summary['empty_plans']}, "
+        f"invalid action ratio {summary['invalid_action_ratio']:.3f}",
     ]
     if summary.get("episode_errors"):
-        lines.append(f"episodes that ended on a policy error (see errors.jsonl; --resume retries them): {summary['episode_errors']}")
+        lines.append(
+            "episodes that ended on a policy error (see errors.jsonl; --resume retries them): "
+            f"{summary['episode_errors']}"
+        )
     lines.append(f"results: {out_dir}")
     return "\n".join(lines)
 
@@ -157,7 +211,9 @@ async def _run(args: argparse.Namespace) -> int:
             "To evaluate a model: --policy openai --model NAME --base-url http://HOST:PORT/v1",
             file=sys.stderr,
         )
-    out = args.out or Path("runs") / f"{args.env}-{args.policy.replace(':', '_').replace('/', '_')}-{time.strftime('%Y%m%d-%H%M%S')}"
+    safe_policy = args.policy.replace(":", "_").replace("/", "_")
+    default_out = Path("runs") / f"{args.env}-{safe_policy}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out = args.out or default_out
     config = RunConfig(
         env=info.env_id,
         episode_ids=ids,
@@ -198,7 +254,10 @@ async def _run(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     if outcome.skipped:
-        print(f"resumed: {outcome.skipped} episodes were already finished, ran {outcome.ran}", file=sys.stderr)
+        print(
+            f"resumed: {outcome.skipped} episodes were already finished, ran {outcome.ran}",
+            file=sys.stderr,
+        )
     print(format_summary(outcome.summary, out))
     return 0
 
@@ -212,18 +271,29 @@ def run_main(argv: list[str] | None = None) -> int:
         print(f"agent-run: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("agent-run: interrupted; finished episodes are saved, continue with --resume --out DIR", file=sys.stderr)
+        print(
+            "agent-run: interrupted; finished episodes are saved, continue with --resume --out DIR",
+            file=sys.stderr,
+        )
         return 130
 
 
 def prompt_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="agent-prompt", description="Print the exact prompt text of one call.")
+    ap = argparse.ArgumentParser(
+        prog="agent-prompt", description="Print the exact prompt text of one call."
+    )
     ap.add_argument("--env", default="habitat", help=f"environment ({', '.join(known_names())})")
     ap.add_argument("--instruction", required=True)
-    ap.add_argument("--history", type=Path, default=None,
-                    help='JSON file: [{"action_id": int, "feedback": str}, ...] in executed order')
+    ap.add_argument(
+        "--history",
+        type=Path,
+        default=None,
+        help='JSON file: [{"action_id": int, "feedback": str}, ...] in executed order',
+    )
     ap.add_argument("--episode-id", default=None, help="take the action list from this episode")
-    ap.add_argument("--messages", action="store_true", help="print the OpenAI messages as JSON instead")
+    ap.add_argument(
+        "--messages", action="store_true", help="print the OpenAI messages as JSON instead"
+    )
     _prompt_args(ap)
     return ap
 
@@ -239,10 +309,16 @@ def _load_history(path: Path | None, actions: ActionSpace) -> list[HistoryEntry]
         raise ConfigError(f"history file {path} must hold a JSON list")
     out = []
     for i, row in enumerate(rows):
-        if not isinstance(row, dict) or not isinstance(row.get("action_id"), int) or isinstance(row.get("action_id"), bool):
+        if (
+            not isinstance(row, dict)
+            or not isinstance(row.get("action_id"), int)
+            or isinstance(row.get("action_id"), bool)
+        ):
             raise ConfigError(f"history item {i} needs an integer 'action_id'")
         if row["action_id"] not in actions:
-            raise ConfigError(f"history item {i}: action id {row['action_id']} is outside 0..{actions.max_id}")
+            raise ConfigError(
+                f"history item {i}: action id {row['action_id']} is outside 0..{actions.max_id}"
+            )
         out.append(HistoryEntry(row["action_id"], str(row.get("feedback", ""))))
     return out
 

@@ -36,7 +36,9 @@ class EnvInfo:
 
 ENVS: dict[str, EnvInfo] = {
     "EB-Habitat-v0": EnvInfo("EB-Habitat-v0", "adapters", "eb_habitat", HABITAT_SPLITS, 50),
-    "EB-Habitat-Real-v0": EnvInfo("EB-Habitat-Real-v0", "adapters", "eb_habitat", HABITAT_SPLITS, 50),
+    "EB-Habitat-Real-v0": EnvInfo(
+        "EB-Habitat-Real-v0", "adapters", "eb_habitat", HABITAT_SPLITS, 50
+    ),
 }
 ALIASES: dict[str, str] = {"habitat": "EB-Habitat-v0", "habitat-real": "EB-Habitat-Real-v0"}
 
@@ -64,5 +66,7 @@ def episode_ids(info: EnvInfo, count: int, split: str = "all") -> list[str]:
         splits = info.splits
         return [f"{splits[i % len(splits)]}/{i // len(splits)}" for i in range(count)]
     if split not in info.splits:
-        raise ConfigError(f"unknown split {split!r} for {info.env_id}; known: {', '.join(info.splits)}, all")
+        raise ConfigError(
+            f"unknown split {split!r} for {info.env_id}; known: {', '.join(info.splits)}, all"
+        )
     return [f"{split}/{i}" for i in range(count)]

@@ -12,27 +12,33 @@ import asyncio
 import dataclasses
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import gymnasium
 
 from agent_runtime.actions import ActionSpace
 from agent_runtime.errors import AgentRuntimeError, ConfigError, MalformedOutput
-from agent_runtime.parsing import NamePolicy, parse_plan
-from agent_runtime.policies.base import GenerationRequest, Policy, PolicyContext
-from agent_runtime.prompting import ChatTurn, EBPromptBuilder, HistoryEntry, PromptOptions, prompt_sha256
-from agent_runtime.records import EpisodeRecord, StepRecord, Timings, UsageRecord
+from agent_runtime.parsing import NamePolicy, ParseResult, parse_plan
+from agent_runtime.policies.base import Generation, GenerationRequest, Policy, PolicyContext
+from agent_runtime.prompting import (
+    ChatTurn,
+    EBPromptBuilder,
+    HistoryEntry,
+    PromptOptions,
+    prompt_sha256,
+)
+from agent_runtime.records import EpisodeRecord, StepRecord, StepStatus, Timings, UsageRecord
 from agent_runtime.schemas import constrained_plan_schema, embodied_planning_schema
 
-SchemaMode = str  # "generic" | "constrained" | "none"
+SchemaMode = Literal["generic", "constrained", "none"]
 
 
 @dataclass(frozen=True)
 class EpisodeConfig:
     prompt: PromptOptions = field(default_factory=PromptOptions)
     prompt_family: str = "eb_habitat"
-    max_steps: int = 30
-    max_invalid: int = 10
+    max_steps: int = 30  # EBHabEnv/EBAlfEnv _max_episode_steps
+    max_invalid: int = 10  # _max_invalid_actions: env failures + unusable outputs
     name_policy: NamePolicy = "trust-id"
     repair: bool = True
     schema: SchemaMode = "generic"
@@ -49,21 +55,38 @@ class EpisodeConfig:
 class EpisodeResult:
     record: EpisodeRecord
     steps: list[StepRecord]
-    error: str | None = None
+    error: str | None = None  # set when the episode ended on a policy/backend failure
 
 
-def _response_schema(config: EpisodeConfig, actions: ActionSpace, language_only: bool) -> dict[str, Any] | None:
-    if config.schema == "none":
-        return None
-    if config.schema == "constrained":
-        return constrained_plan_schema(actions, language_only, max_text_length=config.max_text_length)
-    return embodied_planning_schema(language_only)
+@dataclass
+class _Call:
+    """One model call: what every step record of its plan refers to."""
 
+    planner_step: int
+    prompt_sha256: str
+    model_s: float
+    generation: Generation
+    parsed: ParseResult
 
-def _usage(gen_usage: Any) -> UsageRecord | None:
-    if gen_usage is None:
-        return None
-    return UsageRecord(**dataclasses.asdict(gen_usage))
+    def record(self, first: bool, status: StepStatus, **fields: Any) -> StepRecord:
+        usage = self.generation.usage
+        head: dict[str, Any] = {}
+        if first:
+            diag = self.parsed.diagnostics
+            head = {
+                "model_text": self.generation.text,
+                "repairs": list(diag.repairs),
+                "parse_notes": list(diag.errors),
+                "usage": UsageRecord(**dataclasses.asdict(usage)) if usage else None,
+            }
+        return StepRecord(
+            planner_step=self.planner_step,
+            prompt_sha256=self.prompt_sha256,
+            status=status,
+            injected=self.generation.metadata.get("injected"),
+            **head,
+            **fields,
+        )
 
 
 @dataclass
@@ -79,7 +102,6 @@ class _Episode:
     planner_steps: int = 0
     output_errors: int = 0
     invalid: int = 0
-    env_steps: int = 0
     empty_plan: int = 0
     injected: int = 0
     success: bool = False
@@ -88,6 +110,203 @@ class _Episode:
     stop_reason: str = ""
     error: str | None = None
     usage: UsageRecord = field(default_factory=UsageRecord)
+
+    @property
+    def env_steps(self) -> int:
+        return len(self.history)
+
+    def add_usage(self, generation: Generation) -> None:
+        if generation.usage is None:
+            return
+        self.usage.prompt_tokens += generation.usage.prompt_tokens
+        self.usage.completion_tokens += generation.usage.completion_tokens
+        self.usage.cached_tokens += generation.usage.cached_tokens
+
+
+class EpisodeRunner:
+    """Runs one episode of an EmbodiedBench-style env with one policy."""
+
+    def __init__(
+        self,
+        env: gymnasium.Env[Any, Any],
+        policy: Policy,
+        config: EpisodeConfig,
+        seed: int = 0,
+        env_name: str = "",
+    ) -> None:
+        self.env = env
+        self.policy = policy
+        self.config = config
+        self.seed = seed
+        self.env_name = env_name
+
+    async def run(self, episode_id: str) -> EpisodeResult:
+        started = time.perf_counter()
+        obs, info = await asyncio.to_thread(
+            self.env.reset, seed=self.seed, options={"episode_id": episode_id}
+        )
+        self.actions = ActionSpace.of(info["actions"])
+        self.instruction = str(info["instruction"])
+        self.obs: Any = obs
+        self.language_only = self.config.prompt.language_only or self._image() is None
+        options = dataclasses.replace(self.config.prompt, language_only=self.language_only)
+        self.builder = EBPromptBuilder(self.config.prompt_family, options)
+        self.schema = self._response_schema()
+        ep = _Episode(episode_id)
+        while not ep.stop_reason:
+            call = await self._call(ep)
+            if call is None:
+                break
+            if call.parsed.plan is None:
+                self._unusable(ep, call)
+                continue
+            if self.config.prompt.chat_history:
+                ep.turns.append(ChatTurn(self._last_text, self._image(), call.generation.text))
+            await self._execute(ep, call)
+        split = str(info.get("split", episode_id.partition("/")[0]))
+        record = _episode_record(
+            ep, split, self.instruction, self.env_name, self.policy.name, started
+        )
+        return EpisodeResult(record, ep.steps, ep.error)
+
+    # -- pieces -------------------------------------------------------------------------------
+    def _image(self) -> str | None:
+        return self.obs.get("image_url") if isinstance(self.obs, dict) else None
+
+    def _response_schema(self) -> dict[str, Any] | None:
+        if self.config.schema == "none":
+            return None
+        if self.config.schema == "constrained":
+            return constrained_plan_schema(
+                self.actions, self.language_only, max_text_length=self.config.max_text_length
+            )
+        return embodied_planning_schema(self.language_only)
+
+    async def _call(self, ep: _Episode) -> _Call | None:
+        text_obs = self.obs.get("text") if isinstance(self.obs, dict) else None
+        messages, text = self.builder.messages(
+            self.instruction, self.actions, ep.history, self._image(), ep.turns, text_obs
+        )
+        self._last_text = text
+        sha = prompt_sha256(text)
+        ctx = PolicyContext(
+            ep.episode_id,
+            self.instruction,
+            self.actions,
+            tuple(ep.history),
+            ep.planner_steps,
+            self.language_only,
+            getattr(self.env.unwrapped, "expert_plan", None),
+            self.seed,
+        )
+        request = GenerationRequest(
+            messages,
+            self.schema,
+            temperature=self.config.temperature,
+            max_tokens=self.config.max_tokens,
+            context=ctx,
+        )
+        start = time.perf_counter()
+        try:
+            generation = await self.policy.generate(request)
+        except AgentRuntimeError as exc:
+            ep.error = f"{type(exc).__name__}: {exc}"
+            ep.stop_reason = "policy_error"
+            ep.steps.append(
+                StepRecord(
+                    episode_id=ep.episode_id,
+                    planner_step=ep.planner_steps,
+                    status="policy_error",
+                    prompt_sha256=sha,
+                    parse_error=ep.error,
+                    timings=Timings(model_s=time.perf_counter() - start),
+                )
+            )
+            return None
+        model_s = time.perf_counter() - start
+        ep.planner_steps += 1
+        ep.add_usage(generation)
+        ep.injected += bool(generation.metadata.get("injected"))
+        parsed = parse_plan(
+            generation.text, self.actions, self.config.name_policy, self.config.repair
+        )
+        return _Call(ep.planner_steps - 1, sha, model_s, generation, parsed)
+
+    def _unusable(self, ep: _Episode, call: _Call) -> None:
+        """An empty plan ends the episode; any other unusable output costs an invalid credit."""
+        err = call.parsed.error
+        empty = call.parsed.empty
+        ep.steps.append(
+            call.record(
+                True,
+                "empty_plan" if empty else "invalid_output",
+                episode_id=ep.episode_id,
+                parse_error=str(err),
+                parse_error_kind=getattr(err, "kind", None),
+                action_id=-2 if empty else -1,
+                reward=0.0 if empty else -1.0,
+                timings=Timings(model_s=call.model_s),
+            )
+        )
+        if empty:
+            ep.empty_plan = 1
+            ep.stop_reason = "empty_plan"
+            return
+        ep.invalid += 1
+        ep.rewards.append(-1.0)
+        ep.output_errors += isinstance(err, MalformedOutput)
+        if ep.invalid >= self.config.max_invalid:
+            ep.stop_reason = "invalid_limit"
+
+    async def _execute(self, ep: _Episode, call: _Call) -> None:
+        assert call.parsed.plan is not None
+        budget = self.config.max_steps - ep.env_steps
+        for k, action_id in enumerate(call.parsed.plan.action_ids[:budget]):
+            start = time.perf_counter()
+            obs, reward, terminated, truncated, info = await asyncio.to_thread(
+                self.env.step, action_id
+            )
+            env_s = time.perf_counter() - start
+            self.obs = obs
+            ok = bool(info.get("action_success", info.get("last_action_success", 0)))
+            feedback = str(info.get("feedback", info.get("env_feedback", "")))
+            ep.steps.append(
+                call.record(
+                    k == 0,
+                    "ok",
+                    episode_id=ep.episode_id,
+                    plan_index=k,
+                    env_step=ep.env_steps,
+                    reasoning=call.parsed.plan.fields.get("reasoning_and_reflection")
+                    if k == 0
+                    else None,
+                    action_id=action_id,
+                    action_name=self.actions[action_id],
+                    feedback=feedback,
+                    success=ok,
+                    reward=float(reward),
+                    task_progress=float(info.get("task_progress", ep.progress)),
+                    timings=Timings(model_s=call.model_s if k == 0 else 0.0, env_s=env_s),
+                )
+            )
+            ep.history.append(HistoryEntry(action_id, feedback))
+            ep.outcomes.append(ok)
+            ep.rewards.append(float(reward))
+            ep.subgoal_reward += float(info.get("subgoal_reward", reward))
+            ep.invalid += 0 if ok else 1
+            ep.success = bool(info.get("task_success", False))
+            ep.progress = float(info.get("task_progress", ep.progress))
+            if terminated or truncated:
+                ep.stop_reason = (
+                    "success" if ep.success else ("truncated" if truncated else "terminated")
+                )
+                return
+            if not ok:
+                break
+        if ep.env_steps >= self.config.max_steps:
+            ep.stop_reason = "step_limit"
+        elif ep.invalid >= self.config.max_invalid:
+            ep.stop_reason = "invalid_limit"
 
 
 async def run_episode(
@@ -98,129 +317,14 @@ async def run_episode(
     seed: int = 0,
     env_name: str = "",
 ) -> EpisodeResult:
-    """Run one episode to its end; never raises for model or policy failures."""
-    started = time.perf_counter()
-    obs, info = await asyncio.to_thread(env.reset, seed=seed, options={"episode_id": episode_id})
-    actions = ActionSpace.of(info["actions"])
-    instruction: str = info["instruction"]
-    image_url = obs.get("image_url") if isinstance(obs, dict) else None
-    language_only = config.prompt.language_only or image_url is None
-    builder = EBPromptBuilder(
-        config.prompt_family, dataclasses.replace(config.prompt, language_only=language_only)
-    )
-    schema = _response_schema(config, actions, language_only)
-    expert = getattr(env.unwrapped, "expert_plan", None)
-    ep = _Episode(episode_id)
-    done = False
-    while not done:
-        messages, text = builder.messages(
-            instruction, actions, ep.history, image_url, ep.turns,
-            obs.get("text") if isinstance(obs, dict) else None,
-        )
-        sha = prompt_sha256(text)
-        ctx = PolicyContext(
-            episode_id, instruction, actions, tuple(ep.history), ep.planner_steps,
-            language_only, expert, seed,
-        )
-        request = GenerationRequest(
-            messages, schema, temperature=config.temperature, max_tokens=config.max_tokens, context=ctx
-        )
-        call_start = time.perf_counter()
-        try:
-            gen = await policy.generate(request)
-        except AgentRuntimeError as exc:
-            ep.error = f"{type(exc).__name__}: {exc}"
-            ep.stop_reason = "policy_error"
-            ep.steps.append(StepRecord(
-                episode_id=episode_id, planner_step=ep.planner_steps, status="policy_error",
-                prompt_sha256=sha, parse_error=ep.error,
-                timings=Timings(model_s=time.perf_counter() - call_start),
-            ))
-            break
-        model_s = time.perf_counter() - call_start
-        ep.planner_steps += 1
-        usage = _usage(gen.usage)
-        if usage is not None:
-            for key in ("prompt_tokens", "completion_tokens", "cached_tokens"):
-                setattr(ep.usage, key, getattr(ep.usage, key) + getattr(usage, key))
-        parse_start = time.perf_counter()
-        result = parse_plan(gen.text, actions, config.name_policy, config.repair)
-        head = dict(
-            episode_id=episode_id, planner_step=ep.planner_steps - 1, prompt_sha256=sha,
-            model_text=gen.text, repairs=list(result.diagnostics.repairs),
-            parse_notes=list(result.diagnostics.errors), usage=usage,
-            injected=gen.metadata.get("injected"),
-        )
-        if gen.metadata.get("injected"):
-            ep.injected += 1
-        if result.plan is None:
-            err = result.error
-            status = "empty_plan" if result.empty else "invalid_output"
-            ep.steps.append(StepRecord(
-                **head, status=status, parse_error=str(err), parse_error_kind=getattr(err, "kind", None),
-                action_id=-2 if result.empty else -1, reward=0.0 if result.empty else -1.0,
-                timings=Timings(model_s=model_s, runtime_s=time.perf_counter() - parse_start),
-            ))
-            if result.empty:
-                ep.empty_plan = 1
-                ep.stop_reason = "empty_plan"
-                break
-            ep.invalid += 1
-            ep.rewards.append(-1.0)
-            ep.output_errors += isinstance(err, MalformedOutput)
-            if ep.invalid >= config.max_invalid:
-                ep.stop_reason = "invalid_limit"
-                break
-            continue
-        if config.prompt.chat_history:
-            ep.turns.append(ChatTurn(text, image_url, gen.text))
-        runtime_s = time.perf_counter() - parse_start
-        budget = config.max_steps - ep.env_steps
-        for k, action_id in enumerate(result.plan.action_ids[:budget]):
-            env_start = time.perf_counter()
-            obs, reward, terminated, truncated, info = await asyncio.to_thread(env.step, action_id)
-            env_s = time.perf_counter() - env_start
-            ok = bool(info.get("action_success", info.get("last_action_success", 0)))
-            feedback = str(info.get("feedback", info.get("env_feedback", "")))
-            ep.history.append(HistoryEntry(action_id, feedback))
-            ep.outcomes.append(ok)
-            ep.rewards.append(float(reward))
-            ep.subgoal_reward += float(info.get("subgoal_reward", reward))
-            ep.invalid += 0 if ok else 1
-            ep.success = bool(info.get("task_success", False))
-            ep.progress = float(info.get("task_progress", ep.progress))
-            image_url = obs.get("image_url") if isinstance(obs, dict) else None
-            first = k == 0
-            ep.steps.append(StepRecord(
-                **(head if first else {
-                    "episode_id": episode_id, "planner_step": ep.planner_steps - 1,
-                    "prompt_sha256": sha, "injected": head["injected"],
-                }),
-                status="ok", plan_index=k, env_step=ep.env_steps,
-                reasoning=result.plan.fields.get("reasoning_and_reflection") if first else None,
-                action_id=action_id, action_name=actions[action_id], feedback=feedback,
-                success=ok, reward=float(reward), task_progress=ep.progress,
-                timings=Timings(model_s=model_s if first else 0.0, env_s=env_s,
-                                runtime_s=runtime_s if first else 0.0),
-            ))
-            ep.env_steps += 1
-            if terminated or truncated:
-                done = True
-                ep.stop_reason = "success" if ep.success else ("truncated" if truncated else "terminated")
-                break
-            if not ok:
-                break
-        if not done and ep.env_steps >= config.max_steps:
-            done, ep.stop_reason = True, "step_limit"
-        elif not done and ep.invalid >= config.max_invalid:
-            done, ep.stop_reason = True, "invalid_limit"
-    return EpisodeResult(_episode_record(ep, info, instruction, env_name, policy.name, started), ep.steps, ep.error)
+    """Run one episode to its end; model and policy failures are recorded, never raised."""
+    return await EpisodeRunner(env, policy, config, seed, env_name).run(episode_id)
 
 
 def _episode_record(
-    ep: _Episode, info: dict[str, Any], instruction: str, env_name: str, policy: str, started: float
+    ep: _Episode, split: str, instruction: str, env_name: str, policy: str, started: float
 ) -> EpisodeRecord:
-    split = str(info.get("split", ep.episode_id.partition("/")[0]))
+    steps = ep.env_steps
     return EpisodeRecord(
         episode_id=ep.episode_id,
         split=split,
@@ -228,11 +332,11 @@ def _episode_record(
         success=ep.success,
         task_success=1.0 if ep.success else 0.0,
         task_progress=1.0 if ep.success else ep.progress,
-        num_steps=ep.env_steps,
+        num_steps=steps,
         planner_steps=ep.planner_steps,
         planner_output_error=ep.output_errors,
         num_invalid_actions=ep.invalid,
-        num_invalid_action_ratio=ep.invalid / ep.env_steps if ep.env_steps else 0.0,
+        num_invalid_action_ratio=ep.invalid / steps if steps else 0.0,
         empty_plan=ep.empty_plan,
         reward=sum(ep.rewards) / len(ep.rewards) if ep.rewards else 0.0,
         subgoal_reward=ep.subgoal_reward,

@@ -78,9 +78,7 @@ def summarize(
             for name, rs in sorted(splits.items())
         },
         "parse_errors": sum(r.planner_output_error for r in records),
-        "invalid_outputs": sum(
-            max(0, r.num_invalid_actions - r.failed_actions) for r in records
-        ),
+        "invalid_outputs": sum(max(0, r.num_invalid_actions - r.failed_actions) for r in records),
         "empty_plans": sum(r.empty_plan for r in records),
         "invalid_action_ratio": invalid / steps if steps else 0.0,
         "avg_num_steps": steps / n if n else 0.0,

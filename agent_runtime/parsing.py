@@ -239,15 +239,22 @@ def _parse(
     diagnostics: ParseDiagnostics,
 ) -> ParseResult:
     if not isinstance(text, str):
-        return _fail(MalformedOutput(f"model output is {type(text).__name__}, not text"), diagnostics)
+        return _fail(
+            MalformedOutput(f"model output is {type(text).__name__}, not text"), diagnostics
+        )
     obj = load_plan_object(text, repair, diagnostics)
     if isinstance(obj, _Rejected):
         return _fail(MalformedOutput("output is not a JSON object", text), diagnostics)
     if not isinstance(obj, dict):
-        return _fail(MalformedOutput(f"output is a JSON {type(obj).__name__}, not an object", text), diagnostics)
+        return _fail(
+            MalformedOutput(f"output is a JSON {type(obj).__name__}, not an object", text),
+            diagnostics,
+        )
     plan = obj.get("executable_plan")
     if not isinstance(plan, list):
-        return _fail(MalformedOutput("'executable_plan' is missing or not a list", text), diagnostics)
+        return _fail(
+            MalformedOutput("'executable_plan' is missing or not a list", text), diagnostics
+        )
     if not plan:
         return _fail(EmptyPlan("'executable_plan' is empty", text), diagnostics)
     for i, item in enumerate(plan):

@@ -1,4 +1,4 @@
-"""Serialising a plan as the JSON text a VLM would emit, so scripted policies go through the parser."""
+"""A plan as the JSON text a VLM would emit, so scripted policies go through the parser."""
 
 from __future__ import annotations
 

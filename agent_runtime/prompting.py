@@ -51,7 +51,9 @@ class PromptOptions:
         if self.variant not in ("eb", "infuser"):
             raise ConfigError(f"prompt variant must be 'eb' or 'infuser', got {self.variant!r}")
         if self.image_position not in ("before", "after"):
-            raise ConfigError(f"image_position must be 'before' or 'after', got {self.image_position!r}")
+            raise ConfigError(
+                f"image_position must be 'before' or 'after', got {self.image_position!r}"
+            )
         if self.n_shot < 0:
             raise ConfigError(f"n_shot must be >= 0, got {self.n_shot}")
 
@@ -94,15 +96,14 @@ class EBPromptBuilder:
         strings: dict[str, Any] = dict(read_json("prompts", "eb/assembly.json"))
         if self.options.variant == "infuser":
             strings.update(read_json("prompts", "eb/infuser_overrides.json"))
-        self._s = strings
+        self._s: dict[str, Any] = strings
 
     # -- pieces -----------------------------------------------------------------------------
     def _examples_block(self, replan: bool) -> str:
         header = self._s["example_replan" if replan else "example_first"]
         shots = self._examples[: self.options.n_shot]
-        return self._s["example_separator"].join(
-            _fill(header, index=i, example=x) for i, x in enumerate(shots)
-        )
+        separator: str = self._s["example_separator"]
+        return separator.join(_fill(header, index=i, example=x) for i, x in enumerate(shots))
 
     def _system_prompt(self, actions: ActionSpace, replan: bool) -> str:
         listing = actions.eb_listing()
@@ -127,7 +128,7 @@ class EBPromptBuilder:
             )
             for k, h in enumerate(history)
         )
-        return self._s["history_header"] + steps
+        return str(self._s["history_header"]) + steps
 
     def _replan_closing(self, instruction: str, actions: ActionSpace) -> str:
         mode = "language" if self.options.language_only else "vision"

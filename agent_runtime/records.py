@@ -1,4 +1,4 @@
-"""Result records written as JSON lines: one per step, one per episode. Reports are rebuilt from these."""
+"""Result records as JSON lines, one per step and one per episode; reports are rebuilt from them."""
 
 from __future__ import annotations
 
@@ -25,9 +25,9 @@ class StepRecord(BaseModel):
     """One executed action, or one model output that executed nothing."""
 
     episode_id: str
-    planner_step: int = Field(description="index of the model call in the episode")
-    plan_index: int | None = Field(None, description="position of the action in its plan")
-    env_step: int | None = Field(None, description="0-based env step, None when nothing ran")
+    planner_step: int  # index of the model call in the episode
+    plan_index: int | None = None  # position of the action in its plan
+    env_step: int | None = None  # 0-based env step; None when nothing ran
     status: StepStatus
     prompt_sha256: str
     # The model's text and parse outcome appear on the first record of each call only.
@@ -72,6 +72,5 @@ class EpisodeRecord(BaseModel):
     env: str = ""
     policy: str = ""
     usage: UsageRecord = Field(default_factory=UsageRecord)
-    action_outcomes: list[bool] = Field(
-        default_factory=list, description="success flag of each executed action, in order"
-    )
+    # Success flag of each executed action, in order (the input of the error-persistence metrics).
+    action_outcomes: list[bool] = Field(default_factory=list)

@@ -22,7 +22,16 @@ CONFIG = "config.json"
 SUMMARY = "summary.json"
 
 # Options that change what an episode means; a resumed run must match them.
-RESUME_KEYS = ("env", "policy", "inject_failures", "seed", "prompt", "schema", "name_policy", "repair")
+RESUME_KEYS = (
+    "env",
+    "policy",
+    "inject_failures",
+    "seed",
+    "prompt",
+    "schema",
+    "name_policy",
+    "repair",
+)
 
 
 def _truncate_torn_tail(path: Path) -> None:
@@ -62,7 +71,8 @@ class ResultsDir:
         if not resume:
             if episodes.exists() and episodes.stat().st_size > 0:
                 raise ResultsError(
-                    f"{self.path} already holds results; pass --resume to continue it or choose another --out"
+                    f"{self.path} already holds results; "
+                    "pass --resume to continue it or choose another --out"
                 )
             for name in (EPISODES, STEPS, ERRORS):
                 (self.path / name).write_text("", encoding="utf-8")

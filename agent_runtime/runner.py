@@ -62,8 +62,12 @@ async def run_episodes(
             env = make_env(info.env_id, **config.env_kwargs)
             try:
                 result = await run_episode(
-                    env, policy, episode_id, config.episode,
-                    seed=episode_seed(config.seed, episode_id), env_name=info.env_id,
+                    env,
+                    policy,
+                    episode_id,
+                    config.episode,
+                    seed=episode_seed(config.seed, episode_id),
+                    env_name=info.env_id,
                 )
             finally:
                 env.close()
@@ -80,10 +84,16 @@ async def run_episodes(
     await asyncio.gather(*(one(e) for e in todo))
     wanted = set(config.episode_ids)
     records = [r for r in results.episodes() if r.episode_id in wanted]
-    errors = len({row["episode_id"] for row in read_jsonl(config.out_dir / ERRORS)} - {r.episode_id for r in records})
+    errors = len(
+        {row["episode_id"] for row in read_jsonl(config.out_dir / ERRORS)}
+        - {r.episode_id for r in records}
+    )
     summary = summarize(
-        records, info.env_id, str(config.description.get("policy", policy.name)),
-        time.perf_counter() - started, errors,
+        records,
+        info.env_id,
+        str(config.description.get("policy", policy.name)),
+        time.perf_counter() - started,
+        errors,
     )
     results.write_summary(summary)
     return RunOutcome(summary, records, skipped=len(config.episode_ids) - len(todo), ran=len(todo))

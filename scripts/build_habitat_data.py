@@ -104,11 +104,24 @@ SPLITS: dict[str, list[dict[str, Any]]] = {
     ],
     "long_horizon": [
         {"instruct_id": "db3119cd", "lang": "train", "types": "train"},
-        {"instruct_id": "fd8dd56c", "lang": "train", "types": "train", "hidden": ["source_recep_2"]},
-        {"instruct_id": "3ef02c70", "lang": "train", "types": "train",
-         "instances": {"object_name": {"count": [2, 3], "recep": None}}},
-        {"instruct_id": "92bcf9b3", "lang": "train", "types": "train",
-         "instances": {"object_name": {"count": [2, 3], "recep": "receptacle1"}}},
+        {
+            "instruct_id": "fd8dd56c",
+            "lang": "train",
+            "types": "train",
+            "hidden": ["source_recep_2"],
+        },
+        {
+            "instruct_id": "3ef02c70",
+            "lang": "train",
+            "types": "train",
+            "instances": {"object_name": {"count": [2, 3], "recep": None}},
+        },
+        {
+            "instruct_id": "92bcf9b3",
+            "lang": "train",
+            "types": "train",
+            "instances": {"object_name": {"count": [2, 3], "recep": "receptacle1"}},
+        },
     ],
 }
 
@@ -118,7 +131,9 @@ def _load(path: Path) -> Any:
         return yaml.safe_load(fh)
 
 
-def _actions(domain: dict[str, Any], receptacles: list[str], cats: list[str]) -> list[dict[str, str]]:
+def _actions(
+    domain: dict[str, Any], receptacles: list[str], cats: list[str]
+) -> list[dict[str, str]]:
     """The 70 actions in domain order, entities in constant order (ENV_REFERENCE §3.1)."""
     constants = [c["name"] for c in domain["constants"]]
     cabs = [c["name"] for c in domain["constants"] if c["expr_type"] == "cab_type"]
@@ -131,11 +146,17 @@ def _actions(domain: dict[str, Any], receptacles: list[str], cats: list[str]) ->
         if not name.startswith(allowed):
             continue
         if name == "nav":
-            out += [{"pddl": f"nav({e})", "name": f"navigate to the {ENTITY_TEXT[e]}"} for e in nav_targets]
+            out += [
+                {"pddl": f"nav({e})", "name": f"navigate to the {ENTITY_TEXT[e]}"}
+                for e in nav_targets
+            ]
         elif name == "pick":
             out += [{"pddl": f"pick_{c}(robot_0)", "name": f"pick up the {c}"} for c in cats]
         elif name == "place":
-            out += [{"pddl": f"place({r})", "name": f"place at the {ENTITY_TEXT[r]}"} for r in receptacles]
+            out += [
+                {"pddl": f"place({r})", "name": f"place at the {ENTITY_TEXT[r]}"}
+                for r in receptacles
+            ]
         elif name in ("open_fridge", "close_fridge"):
             verb = name.split("_")[0]
             out += [{"pddl": f"{name}({f})", "name": f"{verb} the refrigerator"} for f in fridge]
@@ -151,7 +172,9 @@ def build(shared: Path) -> dict[str, Any]:
     dataset = _load(cfg / "dataset.yaml")
     instructions = _load(cfg / "instructions.yaml")
     groups = {k: v["included"] for k, v in dataset["category_groups"].items()}
-    recep_sets = {r["name"]: r["included_receptacle_substrings"] for r in dataset["receptacle_sets"]}
+    recep_sets = {
+        r["name"]: r["included_receptacle_substrings"] for r in dataset["receptacle_sets"]
+    }
     receptacles = recep_sets["all_receps"]
     cats = groups["all_cats"]
     instr: dict[str, Any] = {}

@@ -28,12 +28,23 @@ def test_action_list_matches_the_reference_table():
     names = DATA.action_names
     assert len(names) == 70
     assert names[:5] == [
-        "navigate to the cabinet 7", "navigate to the cabinet 6", "navigate to the cabinet 5",
-        "navigate to the cabinet 4", "navigate to the refrigerator push point",
+        "navigate to the cabinet 7",
+        "navigate to the cabinet 6",
+        "navigate to the cabinet 5",
+        "navigate to the cabinet 4",
+        "navigate to the refrigerator push point",
     ]
     assert names[11] == "navigate to the left counter in the kitchen"
-    assert names[16] == "pick up the ball" and names[47] == "pick up the toy airplane" and names[48] == "pick up the wrench"
-    assert names[50] == "place at the table 1" and names[56] == "place at the sofa" and names[57] == "place at the refrigerator"
+    assert (
+        names[16] == "pick up the ball"
+        and names[47] == "pick up the toy airplane"
+        and names[48] == "pick up the wrench"
+    )
+    assert (
+        names[50] == "place at the table 1"
+        and names[56] == "place at the sofa"
+        and names[57] == "place at the refrigerator"
+    )
     assert names[60:62] == ["open the refrigerator", "close the refrigerator"]
     assert names[62] == "open the cabinet 7" and names[69] == "close the cabinet 4"
 
@@ -54,8 +65,16 @@ def test_in_context_example_ids_agree_with_the_action_list():
 
 def test_packaged_data_is_reproducible_from_shared(shared_data):
     proc = subprocess.run(
-        [sys.executable, str(REPO / "scripts" / "build_habitat_data.py"), "--shared", str(shared_data), "--check"],
-        capture_output=True, text=True, check=False,
+        [
+            sys.executable,
+            str(REPO / "scripts" / "build_habitat_data.py"),
+            "--shared",
+            str(shared_data),
+            "--check",
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
@@ -72,38 +91,77 @@ def _state(**kw) -> HabState:
     return s
 
 
-def step(state: HabState, name: str, options: SimOptions = SimOptions()) -> tuple[bool, str]:
-    return apply_action(state, DATA, DATA.actions[ID[name]], options)
+def step(state: HabState, name: str, options: SimOptions | None = None) -> tuple[bool, str]:
+    return apply_action(state, DATA, DATA.actions[ID[name]], options or SimOptions())
 
 
 def test_feedback_strings_for_every_rule():
     s = _state(obj_loc={"apple": SOFA, "bowl": TABLE1}, obj_cat={"apple": "apple", "bowl": "bowl"})
-    assert step(s, "pick up the apple") == (False, "Last action is invalid. Robot cannot pick any object that is not near the robot. Navigate to other place to find the object.")
-    assert step(s, "place at the sofa") == (False, "Last action is invalid. Robot cannot place any object when not holding something. Please pick the object before place it.")
+    assert step(s, "pick up the apple") == (
+        False,
+        "Last action is invalid. Robot cannot pick any object that is not near the robot. Navigate to other place to find the object.",
+    )
+    assert step(s, "place at the sofa") == (
+        False,
+        "Last action is invalid. Robot cannot place any object when not holding something. Please pick the object before place it.",
+    )
     assert step(s, "navigate to the sofa") == (True, "Last action executed successfully.")
     assert step(s, "pick up the bowl")[0] is False  # the bowl is on table 1
-    assert step(s, "pick up the apple") == (True, "Last action executed successfully and you are holding apple.")
-    assert step(s, "pick up the apple") == (False, "Last action is invalid. Robot cannot pick any object when holding something. Please place the object before picking something.")
-    assert step(s, "place at the table 1") == (False, "Last action is invalid. Robot cannot place any object that is not near the robot. Navigate to other place to find the object.")
+    assert step(s, "pick up the apple") == (
+        True,
+        "Last action executed successfully and you are holding apple.",
+    )
+    assert step(s, "pick up the apple") == (
+        False,
+        "Last action is invalid. Robot cannot pick any object when holding something. Please place the object before picking something.",
+    )
+    assert step(s, "place at the table 1") == (
+        False,
+        "Last action is invalid. Robot cannot place any object that is not near the robot. Navigate to other place to find the object.",
+    )
     step(s, "navigate to the table 1")
-    assert step(s, "place at the table 1") == (True, "Last action executed successfully and you are holding nothing.")
+    assert step(s, "place at the table 1") == (
+        True,
+        "Last action executed successfully and you are holding nothing.",
+    )
     assert s.obj_loc["apple"] == TABLE1
-    assert step(s, "open the refrigerator") == (False, "Last action is invalid. Check whether the receptacle is already open or the robot is not near the receptacle.")
+    assert step(s, "open the refrigerator") == (
+        False,
+        "Last action is invalid. Check whether the receptacle is already open or the robot is not near the receptacle.",
+    )
     step(s, "navigate to the refrigerator push point")
-    assert step(s, "open the refrigerator") == (True, "Last action executed successfully and now refrigerator is open.")
+    assert step(s, "open the refrigerator") == (
+        True,
+        "Last action executed successfully and now refrigerator is open.",
+    )
     assert step(s, "open the refrigerator")[0] is False
-    assert step(s, "close the refrigerator") == (True, "Last action executed successfully and now refrigerator is closed.")
-    assert step(s, "close the refrigerator") == (False, "Last action is invalid. Check whether the receptacle is already closed or the robot is not near the receptacle.")
+    assert step(s, "close the refrigerator") == (
+        True,
+        "Last action executed successfully and now refrigerator is closed.",
+    )
+    assert step(s, "close the refrigerator") == (
+        False,
+        "Last action is invalid. Check whether the receptacle is already closed or the robot is not near the receptacle.",
+    )
 
 
 def test_cabinet_feedback_quirk_and_its_fix():
     s = _state()
     assert step(s, "open the cabinet 7")[0] is False
     step(s, "navigate to the cabinet 7")
-    assert step(s, "open the cabinet 7") == (True, "Last action executed successfully and now cabinet push is open.")
-    assert step(s, "close the cabinet 7") == (True, "Last action executed successfully and now cabinet push is closed.")
+    assert step(s, "open the cabinet 7") == (
+        True,
+        "Last action executed successfully and now cabinet push is open.",
+    )
+    assert step(s, "close the cabinet 7") == (
+        True,
+        "Last action executed successfully and now cabinet push is closed.",
+    )
     fixed = SimOptions(cabinet_push_quirk=False)
-    assert step(s, "open the cabinet 7", fixed) == (True, "Last action executed successfully and now cabinet 7 is open.")
+    assert step(s, "open the cabinet 7", fixed) == (
+        True,
+        "Last action executed successfully and now cabinet 7 is open.",
+    )
 
 
 def test_closed_drawer_blocks_pick_but_closed_fridge_does_not():
@@ -155,11 +213,11 @@ def test_env_episode_control_and_info():
     assert terminated and not truncated and info["task_success"] and info["task_progress"] == 1.0
     assert total == pytest.approx(5.0)
     env.reset(options={"episode_id": "base/0"})
-    for k in range(10):
+    for _ in range(10):
         _, _, terminated, truncated, info = env.step(ID["pick up the mug"])
     assert truncated and info["num_invalid_actions"] == 10 and not info["task_success"]
     env.reset(options={"episode_id": "base/0"})
-    for k in range(30):
+    for _ in range(30):
         _, _, terminated, truncated, info = env.step(ID["navigate to the sofa"])
     assert truncated and info["num_steps"] == 30
 

@@ -14,11 +14,23 @@ A = ActionSpace.of([f"action {i}" for i in range(10)])
 
 
 def plan(*items, **extra) -> str:
-    return json.dumps({"reasoning_and_reflection": "r", "language_plan": "p", "executable_plan": list(items), **extra})
+    return json.dumps(
+        {
+            "reasoning_and_reflection": "r",
+            "language_plan": "p",
+            "executable_plan": list(items),
+            **extra,
+        }
+    )
 
 
 def item(i, name=None):
-    return {"action_id": i, "action_name": A[i] if name is None and isinstance(i, int) and 0 <= i < 10 else (name or "?")}
+    return {
+        "action_id": i,
+        "action_name": A[i]
+        if name is None and isinstance(i, int) and 0 <= i < 10
+        else (name or "?"),
+    }
 
 
 def test_plain_json_plan():
@@ -50,7 +62,9 @@ def test_names_are_ignored_by_default_but_noted():
 
 
 def test_trust_name_and_reject_policies():
-    text = plan({"action_id": 3, "action_name": "action 7"}, {"action_id": 4, "action_name": "unknown"})
+    text = plan(
+        {"action_id": 3, "action_name": "action 7"}, {"action_id": 4, "action_name": "unknown"}
+    )
     assert parse_plan(text, A, name_policy="trust-name").plan.action_ids == [7, 4]
     assert isinstance(parse_plan(text, A, name_policy="reject").error, InvalidAction)
     later = plan(item(1), {"action_id": 3, "action_name": "action 7"})
@@ -63,8 +77,14 @@ def test_trust_name_and_reject_policies():
         ("```json\n" + plan(item(1)) + "\n```", "code_fence"),
         ("Sure! Here is the plan:\n" + plan(item(1)) + "\nGood luck.", "surrounding_text"),
         ('{"executable_plan": [{"action_id": 1, "action_name": "action 1"},],}', "trailing_comma"),
-        ("{'language_plan': 'go', 'executable_plan': [{'action_id': 1, 'action_name': 'action 1'}]}", "python_literal"),
-        ('{"executable_plan": [{"action_id": 1, "action_description": "action 1"}]}', "action_description"),
+        (
+            "{'language_plan': 'go', 'executable_plan': [{'action_id': 1, 'action_name': 'action 1'}]}",
+            "python_literal",
+        ),
+        (
+            '{"executable_plan": [{"action_id": 1, "action_description": "action 1"}]}',
+            "action_description",
+        ),
         ('{"executable_plan": [{"action_id": "1", "action_name": "action 1"}]}', "string_id"),
         ('{"executable_plan": [{"action_id": 1.0, "action_name": "action 1"}]}', "float_id"),
     ],
@@ -112,7 +132,10 @@ def test_outputs_that_stay_invalid(text):
 def test_no_repair_mode_is_the_raw_harness():
     fenced = "```json\n" + plan(item(1)) + "\n```"
     assert isinstance(parse_plan(fenced, A, repair=False).error, MalformedOutput)
-    assert isinstance(parse_plan('{"executable_plan": [{"action_id": "1"}]}', A, repair=False).error, InvalidAction)
+    assert isinstance(
+        parse_plan('{"executable_plan": [{"action_id": "1"}]}', A, repair=False).error,
+        InvalidAction,
+    )
     assert parse_plan(plan(item(1)), A, repair=False).ok
 
 
@@ -131,9 +154,18 @@ def test_property_arbitrary_text(text):
 
 
 json_values = st.recursive(
-    st.none() | st.booleans() | st.integers(-5, 15) | st.floats(allow_nan=True) | st.text(max_size=10),
-    lambda children: st.lists(children, max_size=4) | st.dictionaries(
-        st.sampled_from(["action_id", "action_name", "executable_plan", "language_plan", "x"]), children, max_size=4
+    st.none()
+    | st.booleans()
+    | st.integers(-5, 15)
+    | st.floats(allow_nan=True)
+    | st.text(max_size=10),
+    lambda children: (
+        st.lists(children, max_size=4)
+        | st.dictionaries(
+            st.sampled_from(["action_id", "action_name", "executable_plan", "language_plan", "x"]),
+            children,
+            max_size=4,
+        )
     ),
     max_leaves=20,
 )
@@ -142,7 +174,9 @@ json_values = st.recursive(
 @settings(max_examples=300, deadline=None)
 @given(json_values, st.sampled_from(["trust-id", "trust-name", "reject"]), st.booleans())
 def test_property_arbitrary_json(value, policy, repair):
-    text = json.dumps({"executable_plan": value}) if not isinstance(value, dict) else json.dumps(value)
+    text = (
+        json.dumps({"executable_plan": value}) if not isinstance(value, dict) else json.dumps(value)
+    )
     _check(parse_plan(text, A, name_policy=policy, repair=repair))
 
 
@@ -155,5 +189,10 @@ def test_property_arbitrary_json(value, policy, repair):
 def test_property_mutated_valid_outputs(ids, cut, junk):
     text = plan(*[item(i) for i in ids])
     pos = cut % (len(text) + 1)
-    for mutated in (text[:pos], text[:pos] + junk + text[pos:], junk + text, text.replace('"', "'")):
+    for mutated in (
+        text[:pos],
+        text[:pos] + junk + text[pos:],
+        junk + text,
+        text.replace('"', "'"),
+    ):
         _check(parse_plan(mutated, A))

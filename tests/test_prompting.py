@@ -30,7 +30,11 @@ def test_habitat_first_call_matches_reference_vector(habitat_actions):
 def test_system_prompt_file_is_the_harness_string():
     # EmbodiedBench habitat_system_prompt: 2,237 chars, sha256 6ca1b259... with '{}' slots.
     raw = read_text("prompts", "eb_habitat/system_prompt.txt")
-    harness = raw.replace("{max_action_id}", "{}").replace("{action_list}", "{}").replace("{examples}", "{}")
+    harness = (
+        raw.replace("{max_action_id}", "{}")
+        .replace("{action_list}", "{}")
+        .replace("{examples}", "{}")
+    )
     assert len(harness) == 2237
     assert sha(harness).startswith("6ca1b259")
     assert "validity criteria. \n" in harness
@@ -44,7 +48,9 @@ def test_trailing_period_is_stripped_once(habitat_actions):
 def test_first_call_uses_one_space_example_header_and_replan_two(habitat_actions):
     b = EBPromptBuilder()
     first = b.render_text(INSTR, habitat_actions)
-    replan = b.render_text(INSTR, habitat_actions, [HistoryEntry(12, "Last action executed successfully.")])
+    replan = b.render_text(
+        INSTR, habitat_actions, [HistoryEntry(12, "Last action executed successfully.")]
+    )
     assert "## Task Execution Example 0: \n Human instruction:" in first
     assert "## Task Execution Example  0: \n" not in first
     assert "## Task Execution Example  9: \n Human instruction:" in replan
@@ -54,14 +60,18 @@ def test_first_call_uses_one_space_example_header_and_replan_two(habitat_actions
 def test_replan_history_and_closing(habitat_actions):
     history = [
         HistoryEntry(12, "Last action executed successfully."),
-        HistoryEntry(33, "Last action is invalid. Robot cannot pick any object that is not near the robot. Navigate to other place to find the object."),
+        HistoryEntry(
+            33,
+            "Last action is invalid. Robot cannot pick any object that is not near the robot. Navigate to other place to find the object.",
+        ),
     ]
     text = EBPromptBuilder().render_text(INSTR, habitat_actions, history)
     expected_tail = (
         "\n\n## Now the human instruction is: Move the apple to the sofa."
         "\n\n The action history:"
         "\nStep 0, action id 12, navigate to the sofa, env feedback: Last action executed successfully."
-        "\nStep 1, action id 33, pick up the apple, env feedback: " + history[1].feedback
+        "\nStep 1, action id 33, pick up the apple, env feedback: "
+        + history[1].feedback
         + "\n\n Considering the above interaction history and the current image state, to achieve the human "
         "instruction: 'Move the apple to the sofa', you are supposed to output in json. You need to describe "
         "current visual state from the image, summarize interaction history and environment feedback and "
@@ -91,10 +101,14 @@ def test_chat_history_follow_up_turn(habitat_actions):
 
     b = EBPromptBuilder(options=PromptOptions(chat_history=True, language_only=True))
     history = [HistoryEntry(12, "ok")]
-    msgs, text = b.messages(INSTR, habitat_actions, history, previous_turns=[ChatTurn("first", None, "out")])
+    msgs, text = b.messages(
+        INSTR, habitat_actions, history, previous_turns=[ChatTurn("first", None, "out")]
+    )
     assert [m["role"] for m in msgs] == ["user", "assistant", "user"]
     assert msgs[1]["content"] == [{"type": "text", "text": "out"}]
-    assert text.startswith("The human instruction is: Move the apple to the sofa.\n\n The action history:")
+    assert text.startswith(
+        "The human instruction is: Move the apple to the sofa.\n\n The action history:"
+    )
     assert "output the executable plan" in text  # this mode spells it right
 
 
@@ -108,15 +122,21 @@ def test_messages_image_position(habitat_actions):
     url = "data:image/png;base64,AAAA"
     before, _ = EBPromptBuilder().messages(INSTR, habitat_actions, image_url=url)
     assert [p["type"] for p in before[0]["content"]] == ["image_url", "text"]
-    after, _ = EBPromptBuilder(options=PromptOptions(image_position="after")).messages(INSTR, habitat_actions, image_url=url)
+    after, _ = EBPromptBuilder(options=PromptOptions(image_position="after")).messages(
+        INSTR, habitat_actions, image_url=url
+    )
     assert [p["type"] for p in after[0]["content"]] == ["text", "image_url"]
-    lang, _ = EBPromptBuilder(options=PromptOptions(language_only=True)).messages(INSTR, habitat_actions, image_url=url)
+    lang, _ = EBPromptBuilder(options=PromptOptions(language_only=True)).messages(
+        INSTR, habitat_actions, image_url=url
+    )
     assert [p["type"] for p in lang[0]["content"]] == ["text"]
     assert all(m["role"] != "system" for m in before)
 
 
 def test_infuser_variant(habitat_actions):
-    text = EBPromptBuilder(options=PromptOptions(variant="infuser")).render_text(INSTR, habitat_actions)
+    text = EBPromptBuilder(options=PromptOptions(variant="infuser")).render_text(
+        INSTR, habitat_actions
+    )
     assert text.startswith("## You are a robot operating in a home.")
     assert "\n- Navigation: Parameterized" in text
     assert "action names are:\naction id 0: navigate to the cabinet 7, \naction id 1:" in text
@@ -132,7 +152,9 @@ def test_bad_options_are_typed_errors():
 
 
 def _agent_prompt(*args: str) -> subprocess.CompletedProcess[bytes]:
-    code = "import sys; from agent_runtime.cli import prompt_main; sys.exit(prompt_main(sys.argv[1:]))"
+    code = (
+        "import sys; from agent_runtime.cli import prompt_main; sys.exit(prompt_main(sys.argv[1:]))"
+    )
     return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, check=False)
 
 
@@ -144,7 +166,9 @@ def test_agent_prompt_cli_reproduces_the_vector():
 
 def test_agent_prompt_cli_history_file(tmp_path, habitat_actions):
     path = tmp_path / "h.json"
-    path.write_text(json.dumps([{"action_id": 12, "feedback": "Last action executed successfully."}]))
+    path.write_text(
+        json.dumps([{"action_id": 12, "feedback": "Last action executed successfully."}])
+    )
     proc = _agent_prompt("--instruction", INSTR, "--history", str(path), "--language-only")
     assert proc.returncode == 0, proc.stderr
     expected = EBPromptBuilder(options=PromptOptions(language_only=True)).render_text(
@@ -153,7 +177,9 @@ def test_agent_prompt_cli_history_file(tmp_path, habitat_actions):
     assert proc.stdout.decode() == expected
     empty = tmp_path / "e.json"
     empty.write_text("[]")
-    assert _agent_prompt("--instruction", INSTR, "--history", str(empty)).stdout.decode() == EBPromptBuilder().render_text(INSTR, habitat_actions)
+    assert _agent_prompt(
+        "--instruction", INSTR, "--history", str(empty)
+    ).stdout.decode() == EBPromptBuilder().render_text(INSTR, habitat_actions)
     bad = tmp_path / "b.json"
     bad.write_text('[{"action_id": 99}]')
     proc = _agent_prompt("--instruction", INSTR, "--history", str(bad))

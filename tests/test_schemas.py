@@ -27,11 +27,20 @@ def _walk_keys(obj):
 
 def test_generic_schema_is_the_harness_schema():
     vision = embodied_planning_schema()
-    assert vision["required"] == ["visual_state_description", "reasoning_and_reflection", "language_plan", "executable_plan"]
-    assert vision["properties"]["executable_plan"]["description"].endswith("Do not output empty list.")
+    assert vision["required"] == [
+        "visual_state_description",
+        "reasoning_and_reflection",
+        "language_plan",
+        "executable_plan",
+    ]
+    assert vision["properties"]["executable_plan"]["description"].endswith(
+        "Do not output empty list."
+    )
     lang = embodied_planning_schema(language_only=True)
     assert "visual_state_description" not in lang["properties"]
-    assert lang["properties"]["executable_plan"]["description"].endswith("List length should not exceed 20.")
+    assert lang["properties"]["executable_plan"]["description"].endswith(
+        "List length should not exceed 20."
+    )
     for schema in (vision, lang):
         jsonschema.Draft202012Validator.check_schema(schema)
     jsonschema.validate(_plan([{"action_id": 1, "action_name": "anything"}]), vision)
@@ -48,7 +57,12 @@ def test_generic_schema_copies_are_independent():
 def test_constrained_schema_allows_only_valid_pairs(habitat_actions):
     schema = constrained_plan_schema(habitat_actions)
     jsonschema.Draft202012Validator.check_schema(schema)
-    ok = _plan([{"action_id": 12, "action_name": "navigate to the sofa"}, {"action_id": 33, "action_name": "pick up the apple"}])
+    ok = _plan(
+        [
+            {"action_id": 12, "action_name": "navigate to the sofa"},
+            {"action_id": 33, "action_name": "pick up the apple"},
+        ]
+    )
     jsonschema.validate(ok, schema)
     bad_items = [
         [{"action_id": 12, "action_name": "pick up the apple"}],  # id/name disagree
@@ -75,8 +89,17 @@ def test_constrained_schema_text_limits_and_language_only(habitat_actions):
     schema = constrained_plan_schema(habitat_actions, language_only=True, max_text_length=10)
     assert "visual_state_description" not in schema["properties"]
     with pytest.raises(jsonschema.ValidationError):
-        jsonschema.validate(_plan([{"action_id": 0, "action_name": habitat_actions[0]}], language_only=True, language_plan="x" * 11), schema)
-    jsonschema.validate(_plan([{"action_id": 0, "action_name": habitat_actions[0]}], language_only=True), schema)
+        jsonschema.validate(
+            _plan(
+                [{"action_id": 0, "action_name": habitat_actions[0]}],
+                language_only=True,
+                language_plan="x" * 11,
+            ),
+            schema,
+        )
+    jsonschema.validate(
+        _plan([{"action_id": 0, "action_name": habitat_actions[0]}], language_only=True), schema
+    )
 
 
 def test_response_format_wrapper(habitat_actions):

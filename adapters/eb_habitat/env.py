@@ -11,6 +11,7 @@ import string
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 from gymnasium import spaces
 
 from adapters.eb_habitat.data import HabitatData, load_data
@@ -32,7 +33,7 @@ OBS_MAX_CHARS = 4096
 SUBGOAL_REWARD_FACTOR = 5.0  # subgoal_reward.progress_reward_factor
 
 
-class HabitatEnv(gym.Env[dict[str, str], int]):
+class HabitatEnv(gym.Env[dict[str, str], np.int64]):
     metadata = {"render_modes": ["ansi"], "render_fps": 1}
 
     def __init__(
@@ -51,8 +52,8 @@ class HabitatEnv(gym.Env[dict[str, str], int]):
         self.render_mode = render_mode
         self.sim_options = SimOptions(fridge_blocks_pick, cabinet_push_quirk)
         self.action_names = self.data.action_names
-        self.action_space = spaces.Discrete(len(self.action_names))
-        self.observation_space = spaces.Dict(
+        self.action_space: spaces.Discrete = spaces.Discrete(len(self.action_names))
+        self.observation_space: spaces.Dict = spaces.Dict(  # type: ignore[assignment]
             {"text": spaces.Text(max_length=OBS_MAX_CHARS, min_length=0, charset=string.printable)}
         )
         self.episode: HabEpisode | None = None
@@ -92,11 +93,15 @@ class HabitatEnv(gym.Env[dict[str, str], int]):
         }
         return self._obs(), info
 
-    def step(self, action: int) -> tuple[dict[str, str], float, bool, bool, dict[str, Any]]:
+    def step(
+        self, action: np.int64 | int
+    ) -> tuple[dict[str, str], float, bool, bool, dict[str, Any]]:
         if self.episode is None or self._monitor is None:
             raise RuntimeError("call reset() before step()")
         if not self.action_space.contains(action):
-            raise ValueError(f"action must be an int in 0..{self.action_space.n - 1}, got {action!r}")
+            raise ValueError(
+                f"action must be an int in 0..{self.action_space.n - 1}, got {action!r}"
+            )
         act = self.data.actions[int(action)]
         before = self._monitor.progress
         ok, feedback = apply_action(self.state, self.data, act, self.sim_options)
@@ -175,7 +180,9 @@ def observation_text(state: HabState, data: HabitatData) -> str:
                 continue
             marker = data.containers.get(recep)
             closed = marker is not None and (
-                not state.fridge_open if marker == data.fridge else not state.cab_open.get(marker, False)
+                not state.fridge_open
+                if marker == data.fridge
+                else not state.cab_open.get(marker, False)
             )
             if closed:
                 parts.append(f"The {data.text(recep)} is closed.")

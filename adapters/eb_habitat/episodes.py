@@ -45,11 +45,17 @@ def episode_rng(split: str, index: int, base_seed: int = 0) -> random.Random:
     return random.Random(int.from_bytes(digest[:8], "big"))
 
 
-def _pick_receptacles(spec: dict[str, Any], data: HabitatData, rng: random.Random) -> dict[str, str]:
+def _pick_receptacles(
+    spec: dict[str, Any], data: HabitatData, rng: random.Random
+) -> dict[str, str]:
     chosen: dict[str, str] = {}
     for name, rule in spec["sampled_receps"].items():
         pool = list(data.raw["receptacle_sets"][rule.get("type", "open_air_receps")])
-        pool = [r for r in pool if r not in {chosen[k] for k in rule.get("not_equal", []) if k in chosen}]
+        pool = [
+            r
+            for r in pool
+            if r not in {chosen[k] for k in rule.get("not_equal", []) if k in chosen}
+        ]
         chosen[name] = rng.choice(pool)
     return chosen
 
@@ -60,7 +66,9 @@ def _category_pool(rule: dict[str, Any], types_key: str, data: HabitatData) -> l
     return list(data.raw["category_groups"][group])
 
 
-def _language(entry: dict[str, Any], spec: dict[str, Any], rng: random.Random, data: HabitatData) -> tuple[str, dict[str, list[str]]]:
+def _language(
+    entry: dict[str, Any], spec: dict[str, Any], rng: random.Random, data: HabitatData
+) -> tuple[str, dict[str, list[str]]]:
     """Pick a template; semantic families also fix the object categories they describe."""
     lang = entry["lang"]
     if lang == "semantics":
@@ -115,7 +123,12 @@ def generate_episode(split: str, index: int, data: HabitatData, base_seed: int =
                     where = rng.choice([r for r in data.open_air if r not in avoid])
                 add_instance(cat, where)
         else:
-            add_instance(cat, receps[rule.get("recep", "")] if rule.get("recep") in receps else rng.choice(data.open_air))
+            add_instance(
+                cat,
+                receps[rule.get("recep", "")]
+                if rule.get("recep") in receps
+                else rng.choice(data.open_air),
+            )
 
     _add_clutter(state, data, rng, exclude=set(objects.values()))
 
@@ -163,6 +176,7 @@ def parse_episode_id(episode_id: str) -> tuple[str, int]:
     split, _, index = episode_id.partition("/")
     if split not in SPLITS or not index.isdigit():
         raise ValueError(
-            f"episode id must be '<split>/<index>' with split in {', '.join(SPLITS)}; got {episode_id!r}"
+            f"episode id must be '<split>/<index>' with split in {', '.join(SPLITS)}; "
+            f"got {episode_id!r}"
         )
     return split, int(index)

@@ -18,7 +18,9 @@ MAX_PLAN = 40
 
 
 class _Planner:
-    def __init__(self, state: HabState, goal: dict[str, Any], data: HabitatData, options: SimOptions):
+    def __init__(
+        self, state: HabState, goal: dict[str, Any], data: HabitatData, options: SimOptions
+    ):
         self.s = state.copy()
         self.goal = goal
         self.data = data
@@ -106,11 +108,17 @@ class _Planner:
                             return len(self.plan) > before
         for leaf in self.leaves(goal):
             name, args = parse_predicate(leaf)
-            if name in ("opened_fridge", "closed_fridge") and self.s.fridge_open != (name == "opened_fridge"):
+            if name in ("opened_fridge", "closed_fridge") and self.s.fridge_open != (
+                name == "opened_fridge"
+            ):
                 self.goto(self.data.fridge)
-                self.do(f"{'open' if name == 'opened_fridge' else 'close'}_fridge({self.data.fridge})")
+                self.do(
+                    f"{'open' if name == 'opened_fridge' else 'close'}_fridge({self.data.fridge})"
+                )
             elif name in ("robot_at", "robot_at_obj") and not self._robot_at(args[0]):
-                self.goto(self.s.obj_loc.get(args[0], args[0]) if args[0] in self.s.obj_cat else args[0])
+                self.goto(
+                    self.s.obj_loc.get(args[0], args[0]) if args[0] in self.s.obj_cat else args[0]
+                )
             elif name == "not_holding" and self.s.holding is not None:
                 self.drop_held(avoid)
             if len(self.plan) > before:
@@ -142,8 +150,9 @@ class _Planner:
                 continue
             done = [i for i in pool if self.s.obj_loc.get(i) == target]
             held = [i for i in pool if i == self.s.holding]
-            choice = (done or held or pool or [None])[0]
-            if choice is not None:
+            ranked = done or held or pool
+            if ranked:
+                choice = ranked[0]
                 used.add(choice)
                 out.append((choice, target))
         return out
@@ -157,6 +166,8 @@ class _Planner:
         return self.plan
 
 
-def expert_plan(state: HabState, goal: dict[str, Any], data: HabitatData, options: SimOptions) -> list[int]:
+def expert_plan(
+    state: HabState, goal: dict[str, Any], data: HabitatData, options: SimOptions
+) -> list[int]:
     """Action ids that take `state` to `goal` (empty when it already holds or none is found)."""
     return _Planner(state, goal, data, options).run()

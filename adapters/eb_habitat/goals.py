@@ -33,7 +33,10 @@ def substitute(expr: Any, mapping: dict[str, str]) -> Any:
         out_d = {}
         for k, v in expr.items():
             if k == "inputs":
-                out_d[k] = [{"name": i["name"], "expr_type": mapping.get(i["expr_type"], i["expr_type"])} for i in v]
+                out_d[k] = [
+                    {"name": i["name"], "expr_type": mapping.get(i["expr_type"], i["expr_type"])}
+                    for i in v
+                ]
             else:
                 out_d[k] = substitute(v, mapping)
         return out_d
@@ -48,9 +51,7 @@ def parse_predicate(text: str) -> tuple[str, list[str]]:
     return m.group(1), args
 
 
-def predicate_true(
-    name: str, args: list[str], state: HabState, data: HabitatData
-) -> bool:
+def predicate_true(name: str, args: list[str], state: HabState, data: HabitatData) -> bool:
     if name == "not_holding":
         return state.holding is None
     if name == "holding":
@@ -86,7 +87,9 @@ def _leaf(text: str, binding: dict[str, str], state: HabState, data: HabitatData
     return predicate_true(name, [binding.get(a, a) for a in args], state, data)
 
 
-def _conj(expr: dict[str, Any], binding: dict[str, str], state: HabState, data: HabitatData) -> bool:
+def _conj(
+    expr: dict[str, Any], binding: dict[str, str], state: HabState, data: HabitatData
+) -> bool:
     values = (evaluate(s, state, data, binding) for s in expr.get("sub_exprs", []))
     if expr.get("expr_type", "AND") == "OR":
         return any(values)

@@ -24,7 +24,9 @@ def _default_factory(**kwargs: Any) -> Any:
     try:
         from embodiedbench.envs.eb_habitat.EBHabEnv import EBHabEnv
     except ImportError as exc:
-        raise MissingDependency("embodiedbench (EB-Habitat with habitat-sim)", "habitat-real") from exc
+        raise MissingDependency(
+            "embodiedbench (EB-Habitat with habitat-sim)", "habitat-real"
+        ) from exc
     return EBHabEnv(**kwargs)
 
 
@@ -41,7 +43,7 @@ def png_data_url(frame: Any) -> str | None:
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
 
-class RealHabitatEnv(gym.Env[dict[str, Any], int]):
+class RealHabitatEnv(gym.Env[dict[str, Any], Any]):
     metadata = {"render_modes": [], "render_fps": 1}
 
     def __init__(
@@ -57,7 +59,7 @@ class RealHabitatEnv(gym.Env[dict[str, Any], int]):
         self._encode = encode_image
         self._index = -1
         names = list(self._inner.language_skill_set)
-        self.action_space = spaces.Discrete(len(names))
+        self.action_space: spaces.Discrete = spaces.Discrete(len(names))
         self.observation_space = spaces.Dict({"text": spaces.Text(max_length=1)})
 
     def _obs(self, raw: Any) -> dict[str, Any]:
@@ -80,7 +82,7 @@ class RealHabitatEnv(gym.Env[dict[str, Any], int]):
         }
         return self._obs(raw), info
 
-    def step(self, action: int) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
+    def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         raw, reward, done, info = self._inner.step(int(action))
         info = dict(info)
         info["feedback"] = info.get("env_feedback", "")

@@ -23,7 +23,9 @@ PICK_FAR = " Robot cannot pick any object that is not near the robot. Navigate t
 PLACE_FAR = " Robot cannot place any object that is not near the robot. Navigate to other place to find the object."
 PLACE_EMPTY = " Robot cannot place any object when not holding something. Please pick the object before place it."
 OPEN_BAD = " Check whether the receptacle is already open or the robot is not near the receptacle."
-CLOSE_BAD = " Check whether the receptacle is already closed or the robot is not near the receptacle."
+CLOSE_BAD = (
+    " Check whether the receptacle is already closed or the robot is not near the receptacle."
+)
 
 
 @dataclass
@@ -119,7 +121,10 @@ def apply_action(
         return True, f"{OK} and now refrigerator is {'open' if want_open else 'closed'}."
     if kind in ("open_cab", "close_cab"):
         want_open = kind == "open_cab"
-        if not robot_near(state, data, action.arg) or state.cab_open.get(action.arg, False) == want_open:
+        if (
+            not robot_near(state, data, action.arg)
+            or state.cab_open.get(action.arg, False) == want_open
+        ):
             return False, INVALID + (OPEN_BAD if want_open else CLOSE_BAD)
         state.cab_open[action.arg] = want_open
         label = _cabinet_label(action, options)

@@ -31,7 +31,9 @@ class Injection:
     replacement: str
 
 
-def _same_prefix_other(name: str, prefix: str, actions: ActionSpace, rng: random.Random) -> str | None:
+def _same_prefix_other(
+    name: str, prefix: str, actions: ActionSpace, rng: random.Random
+) -> str | None:
     others = [a for a in actions if a.startswith(prefix) and a != name]
     return rng.choice(others) if others else None
 

@@ -35,7 +35,9 @@ class OpenAIPolicy:
         if not model:
             raise BackendError("the openai policy needs --model NAME")
         if not base_url:
-            raise BackendError("the openai policy needs --base-url URL (e.g. http://127.0.0.1:8000/v1)")
+            raise BackendError(
+                "the openai policy needs --base-url URL (e.g. http://127.0.0.1:8000/v1)"
+            )
         headers = {"Authorization": f"Bearer {api_key}"} if api_key else {}
         self.model = model
         self.max_retries = max_retries
@@ -77,9 +79,13 @@ class OpenAIPolicy:
                 last_error = f"HTTP {response.status_code}: {response.text[:300]}"
                 continue
             if response.status_code >= 400:
-                raise BackendError(f"HTTP {response.status_code} from {response.url}: {response.text[:500]}")
+                raise BackendError(
+                    f"HTTP {response.status_code} from {response.url}: {response.text[:500]}"
+                )
             return _generation(response)
-        raise BackendError(f"model server failed after {self.max_retries + 1} attempts: {last_error}")
+        raise BackendError(
+            f"model server failed after {self.max_retries + 1} attempts: {last_error}"
+        )
 
     async def aclose(self) -> None:
         await self._client.aclose()

@@ -25,7 +25,9 @@ class ReplayPolicy:
         if not isinstance(data, dict) or not all(
             isinstance(v, list) and all(isinstance(x, str) for x in v) for v in data.values()
         ):
-            raise ConfigError(f"replay file {path} must be a JSON object {{episode_id: [action names]}}")
+            raise ConfigError(
+                f"replay file {path} must be a JSON object {{episode_id: [action names]}}"
+            )
         self.trajectories: dict[str, list[str]] = data
 
     async def generate(self, request: GenerationRequest) -> Generation:
@@ -36,7 +38,9 @@ class ReplayPolicy:
         for name in remaining:
             action_id = ctx.actions.id_of(name)
             if action_id is None:
-                raise ConfigError(f"replay action {name!r} of {ctx.episode_id} is not in the action list")
+                raise ConfigError(
+                    f"replay action {name!r} of {ctx.episode_id} is not in the action list"
+                )
             ids.append(action_id)
         text = plan_text(ids, ctx.actions, language_only=ctx.language_only, reasoning="replay")
         return Generation(text=text)

@@ -10,7 +10,9 @@ from agent_runtime.policies.base import Generation, GenerationRequest
 
 def plan_json(*ids: int, names: Sequence[str] | None = None) -> str:
     items = [{"action_id": i, "action_name": names[k] if names else "x"} for k, i in enumerate(ids)]
-    return json.dumps({"reasoning_and_reflection": "", "language_plan": "", "executable_plan": items})
+    return json.dumps(
+        {"reasoning_and_reflection": "", "language_plan": "", "executable_plan": items}
+    )
 
 
 class ScriptedPolicy:

@@ -1,0 +1,124 @@
+"""A fake OpenAI-compatible server on loopback (real HTTP, real JSON protocol).
+
+Run in-process with `FakeOpenAIServer(reply=...)` as a context manager, or as a script:
+`python -m tests.fakes.openai_server PORT_FILE [DELAY_S]`.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import threading
+import time
+from collections.abc import Callable
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any
+
+NAV_SOFA_PLAN = json.dumps(
+    {
+        "reasoning_and_reflection": "go",
+        "language_plan": "navigate to the sofa",
+        "executable_plan": [{"action_id": 12, "action_name": "navigate to the sofa"}],
+    }
+)
+
+
+class FakeOpenAIServer:
+    def __init__(
+        self,
+        reply: Callable[[dict[str, Any]], str] = lambda body: NAV_SOFA_PLAN,
+        fail_first: int = 0,
+        fail_status: int = 503,
+        delay: float = 0.0,
+    ) -> None:
+        self.reply = reply
+        self.fail_first = fail_first
+        self.fail_status = fail_status
+        self.delay = delay
+        self.requests: list[dict[str, Any]] = []
+        self.headers: list[dict[str, str]] = []
+        self._lock = threading.Lock()
+        server = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def log_message(self, *args: Any) -> None:
+                return None
+
+            def _send(self, status: int, obj: Any) -> None:
+                data = json.dumps(obj).encode()
+                self.send_response(status)
+                self.send_header("Content-Type", "application/json")
+                self.send_header("Content-Length", str(len(data)))
+                self.end_headers()
+                self.wfile.write(data)
+
+            def do_GET(self) -> None:
+                if self.path.rstrip("/") == "/v1/models":
+                    self._send(
+                        200, {"object": "list", "data": [{"id": "fake-model", "object": "model"}]}
+                    )
+                else:
+                    self._send(404, {"error": {"message": "not found"}})
+
+            def do_POST(self) -> None:
+                if self.path != "/v1/chat/completions":
+                    self._send(404, {"error": {"message": "not found"}})
+                    return
+                body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
+                with server._lock:
+                    server.requests.append(body)
+                    server.headers.append(dict(self.headers))
+                    n = len(server.requests)
+                if server.delay:
+                    time.sleep(server.delay)
+                if n <= server.fail_first:
+                    self._send(server.fail_status, {"error": {"message": "try again"}})
+                    return
+                if "messages" not in body or "model" not in body:
+                    self._send(400, {"error": {"message": "model and messages are required"}})
+                    return
+                text = server.reply(body)
+                self._send(
+                    200,
+                    {
+                        "id": f"chatcmpl-{n}",
+                        "object": "chat.completion",
+                        "model": body["model"],
+                        "choices": [
+                            {
+                                "index": 0,
+                                "finish_reason": "stop",
+                                "message": {"role": "assistant", "content": text},
+                            }
+                        ],
+                        "usage": {
+                            "prompt_tokens": 100,
+                            "completion_tokens": 20,
+                            "total_tokens": 120,
+                            "prompt_tokens_details": {"cached_tokens": 64},
+                        },
+                    },
+                )
+
+        self._httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.port = self._httpd.server_address[1]
+        self.base_url = f"http://127.0.0.1:{self.port}/v1"
+        self._thread = threading.Thread(target=self._httpd.serve_forever, daemon=True)
+
+    def __enter__(self) -> FakeOpenAIServer:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self._httpd.shutdown()
+        self._httpd.server_close()
+
+
+if __name__ == "__main__":
+    port_file, delay = sys.argv[1], float(sys.argv[2]) if len(sys.argv) > 2 else 0.0
+    with FakeOpenAIServer(delay=delay) as srv:
+        with open(port_file, "w") as fh:
+            fh.write(str(srv.port))
+        deadline = time.time() + 120  # bounded: stops by itself
+        while time.time() < deadline:
+            time.sleep(0.2)

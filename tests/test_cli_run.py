@@ -1,0 +1,195 @@
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from agent_runtime.cli import run_main
+from tests.conftest import REPO, read_jsonl
+from tests.fakes.openai_server import FakeOpenAIServer
+
+
+def agent_run(*args: str) -> int:
+    return run_main([*args, "--no-progress"])
+
+
+def summary(out: Path) -> dict:
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_expert_run_writes_the_results_directory(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert agent_run("--env", "habitat", "--episodes", "50", "--out", str(out)) == 0
+    s = summary(out)
+    assert s["episodes"] == 50 and s["success_rate"] >= 0.95
+    assert set(s["splits"]) == {
+        "base",
+        "common_sense",
+        "complex_instruction",
+        "spatial_relationship",
+        "visual_appearance",
+        "long_horizon",
+    }
+    for key in ("env", "policy", "parse_errors", "invalid_action_ratio", "wall_seconds"):
+        assert key in s
+    episodes = read_jsonl(out / "episodes.jsonl")
+    assert len(episodes) == 50 and len({e["episode_id"] for e in episodes}) == 50
+    for key in (
+        "episode_id",
+        "split",
+        "instruction",
+        "success",
+        "task_success",
+        "task_progress",
+        "num_steps",
+        "planner_steps",
+        "planner_output_error",
+        "num_invalid_actions",
+        "num_invalid_action_ratio",
+        "empty_plan",
+        "reward",
+        "subgoal_reward",
+    ):
+        assert key in episodes[0]
+    steps = read_jsonl(out / "steps.jsonl")
+    assert sum(e["num_steps"] for e in episodes) == len(
+        [s for s in steps if s["env_step"] is not None]
+    )
+    assert json.loads((out / "config.json").read_text())["policy"] == "expert"
+    printed = capsys.readouterr()
+    assert "long_horizon" in printed.out and "built-in expert policy" in printed.err
+
+
+def test_injected_failures_are_recorded_and_recovered(tmp_path):
+    out = tmp_path / "inject"
+    assert agent_run("--episodes", "50", "--inject-failures", "0.3", "--out", str(out)) == 0
+    s = summary(out)
+    assert s["success_rate"] >= 0.90
+    assert s["injected_failures"] > 0 and s["failed_actions"] > 0
+    assert s["recovered_episodes"] > 0 and s["error_persistence"]["recovery_rate"] > 50
+    steps = read_jsonl(out / "steps.jsonl")
+    injected = [st for st in steps if st["injected"]]
+    assert {st["injected"]["kind"] for st in injected} >= {"wrong_object", "missing_prerequisite"}
+    failed = [st for st in steps if st["success"] is False]
+    assert failed and all(st["feedback"].startswith("Last action is invalid.") for st in failed)
+
+
+def test_random_policy_rarely_succeeds(tmp_path):
+    out = tmp_path / "random"
+    assert agent_run("--episodes", "50", "--policy", "random", "--out", str(out)) == 0
+    assert summary(out)["success_rate"] < 0.20
+
+
+def test_replay_policy(tmp_path):
+    trajectories = {
+        "base/0": [
+            "navigate to the sofa",
+            "pick up the mug",
+            "pick up the wrench",
+            "navigate to the left counter in the kitchen",
+            "place at the left counter in the kitchen",
+        ]
+    }
+    path = tmp_path / "replay.json"
+    path.write_text(json.dumps(trajectories))
+    out = tmp_path / "replay"
+    assert (
+        agent_run(
+            "--episodes", "1", "--split", "base", "--policy", f"replay:{path}", "--out", str(out)
+        )
+        == 0
+    )
+    steps = read_jsonl(out / "steps.jsonl")
+    assert [s["action_name"] for s in steps] == trajectories["base/0"]
+    assert [s["success"] for s in steps] == [True, False, True, True, True]
+    assert read_jsonl(out / "episodes.jsonl")[0]["success"] is True
+
+
+def test_unknown_names_list_the_registered_ones(tmp_path, capsys):
+    assert agent_run("--env", "habitta", "--out", str(tmp_path / "a")) == 2
+    err = capsys.readouterr().err
+    assert "Did you mean 'habitat'" in err and "EB-Habitat-v0" in err
+    assert agent_run("--policy", "gpt", "--out", str(tmp_path / "b")) == 2
+    err = capsys.readouterr().err
+    assert "unknown policy 'gpt'" in err and "expert" in err and "replay:FILE" in err
+    assert agent_run("--split", "nope", "--out", str(tmp_path / "c")) == 2
+    assert "unknown split" in capsys.readouterr().err
+
+
+def test_refuses_to_overwrite_and_resume_checks_options(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert agent_run("--episodes", "3", "--out", str(out)) == 0
+    assert agent_run("--episodes", "3", "--out", str(out)) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert agent_run("--episodes", "3", "--out", str(out), "--resume", "--policy", "random") == 2
+    assert "options differ" in capsys.readouterr().err
+
+
+def test_resume_after_a_crash_mid_write(tmp_path):
+    out = tmp_path / "run"
+    assert agent_run("--episodes", "12", "--out", str(out)) == 0
+    episodes = (out / "episodes.jsonl").read_text().splitlines(keepends=True)
+    # Simulate a crash: 5 complete lines, a torn 6th, and step lines of unfinished episodes.
+    (out / "episodes.jsonl").write_text("".join(episodes[:5]) + episodes[5][:40])
+    assert agent_run("--episodes", "12", "--out", str(out), "--resume") == 0
+    ids = [e["episode_id"] for e in read_jsonl(out / "episodes.jsonl")]
+    assert len(ids) == 12 and len(set(ids)) == 12
+    steps = read_jsonl(out / "steps.jsonl")
+    per_episode = {}
+    for s in steps:
+        per_episode.setdefault(s["episode_id"], []).append(s["env_step"])
+    for env_steps in per_episode.values():
+        done = [x for x in env_steps if x is not None]
+        assert done == list(range(len(done)))  # no duplicated step lines
+    assert summary(out)["episodes"] == 12
+
+
+@pytest.mark.slow
+def test_resume_after_killing_a_real_run(tmp_path):
+    out = tmp_path / "killed"
+    with FakeOpenAIServer(delay=0.02) as srv:
+        cmd = [
+            sys.executable,
+            "-c",
+            "import sys; from agent_runtime.cli import run_main; sys.exit(run_main())",
+            "--episodes",
+            "8",
+            "--split",
+            "base",
+            "--policy",
+            "openai",
+            "--model",
+            "fake",
+            "--base-url",
+            srv.base_url,
+            "--concurrency",
+            "2",
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
+        proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.time() + 60
+        lines = 0
+        while time.time() < deadline:
+            path = out / "episodes.jsonl"
+            lines = len(path.read_text().splitlines()) if path.exists() else 0
+            if lines >= 2:
+                break
+            time.sleep(0.05)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        assert 2 <= lines < 8
+        resumed = subprocess.run(
+            [*cmd, "--resume"], cwd=REPO, capture_output=True, text=True, timeout=120
+        )
+    assert resumed.returncode == 0, resumed.stderr
+    assert "already finished" in resumed.stderr
+    ids = [e["episode_id"] for e in read_jsonl(out / "episodes.jsonl")]
+    assert sorted(ids) == sorted(f"base/{i}" for i in range(8))

@@ -1,0 +1,36 @@
+"""Dependency direction and packaging: the core stays light and our packages are ours."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from tests.conftest import REPO
+
+
+def test_core_import_loads_no_adapter_engine_or_server():
+    code = (
+        "import sys, agent_runtime, agent_runtime.cli, agent_runtime.runner\n"
+        "heavy = [m for m in ('adapters', 'vllm', 'torch', 'fastapi', 'habitat_sim', 'embodiedbench', 'yaml')"
+        " if m in sys.modules]\n"
+        "print(','.join(heavy))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
+
+
+def test_packages_resolve_inside_this_repository():
+    import adapters
+    import agent_runtime
+    import prompts
+
+    for module in (adapters, agent_runtime, prompts):
+        assert module.__file__ is not None and str(REPO) in module.__file__
+
+
+def test_registered_env_ids():
+    import gymnasium
+
+    import adapters
+
+    assert set(adapters.REGISTERED_IDS) <= set(gymnasium.registry)
