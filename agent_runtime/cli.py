@@ -270,6 +270,8 @@ def run_main(argv: list[str] | None = None) -> int:
     except AgentRuntimeError as exc:
         print(f"agent-run: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `agent-run ... | head`
+        return 0
     except KeyboardInterrupt:
         print(
             "agent-run: interrupted; finished episodes are saved, continue with --resume --out DIR",

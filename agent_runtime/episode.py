@@ -65,6 +65,7 @@ class _Call:
     planner_step: int
     prompt_sha256: str
     model_s: float
+    runtime_s: float  # prompt rendering + parsing: the runtime's own share of the call
     generation: Generation
     parsed: ParseResult
 
@@ -183,6 +184,7 @@ class EpisodeRunner:
         return embodied_planning_schema(self.language_only)
 
     async def _call(self, ep: _Episode) -> _Call | None:
+        render_start = time.perf_counter()
         text_obs = self.obs.get("text") if isinstance(self.obs, dict) else None
         messages, text = self.builder.messages(
             self.instruction, self.actions, ep.history, self._image(), ep.turns, text_obs
@@ -207,6 +209,7 @@ class EpisodeRunner:
             context=ctx,
         )
         start = time.perf_counter()
+        render_s = start - render_start
         try:
             generation = await self.policy.generate(request)
         except AgentRuntimeError as exc:
@@ -227,10 +230,12 @@ class EpisodeRunner:
         ep.planner_steps += 1
         ep.add_usage(generation)
         ep.injected += bool(generation.metadata.get("injected"))
+        parse_start = time.perf_counter()
         parsed = parse_plan(
             generation.text, self.actions, self.config.name_policy, self.config.repair
         )
-        return _Call(ep.planner_steps - 1, sha, model_s, generation, parsed)
+        runtime_s = render_s + time.perf_counter() - parse_start
+        return _Call(ep.planner_steps - 1, sha, model_s, runtime_s, generation, parsed)
 
     def _unusable(self, ep: _Episode, call: _Call) -> None:
         """An empty plan ends the episode; any other unusable output costs an invalid credit."""
@@ -245,7 +250,7 @@ class EpisodeRunner:
                 parse_error_kind=getattr(err, "kind", None),
                 action_id=-2 if empty else -1,
                 reward=0.0 if empty else -1.0,
-                timings=Timings(model_s=call.model_s),
+                timings=Timings(model_s=call.model_s, runtime_s=call.runtime_s),
             )
         )
         if empty:
@@ -286,7 +291,11 @@ class EpisodeRunner:
                     success=ok,
                     reward=float(reward),
                     task_progress=float(info.get("task_progress", ep.progress)),
-                    timings=Timings(model_s=call.model_s if k == 0 else 0.0, env_s=env_s),
+                    timings=Timings(
+                        model_s=call.model_s if k == 0 else 0.0,
+                        env_s=env_s,
+                        runtime_s=call.runtime_s if k == 0 else 0.0,
+                    ),
                 )
             )
             ep.history.append(HistoryEntry(action_id, feedback))

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 
 from agent_runtime.actions import ActionSpace
+from agent_runtime.schemas import LanguagePlan, PlanItem, VisionPlan
 
 
 def plan_text(
@@ -17,13 +17,19 @@ def plan_text(
     language_plan: str | None = None,
     visual_state: str = "",
 ) -> str:
-    steps = [{"action_id": int(i), "action_name": actions[int(i)]} for i in action_ids]
+    items = [PlanItem(action_id=int(i), action_name=actions[int(i)]) for i in action_ids]
     if language_plan is None:
-        language_plan = " ".join(f"{k + 1}. {s['action_name']}." for k, s in enumerate(steps))
-    obj: dict[str, object] = {}
-    if not language_only:
-        obj["visual_state_description"] = visual_state
-    obj["reasoning_and_reflection"] = reasoning
-    obj["language_plan"] = language_plan
-    obj["executable_plan"] = steps
-    return json.dumps(obj, ensure_ascii=False)
+        language_plan = " ".join(f"{k + 1}. {s.action_name}." for k, s in enumerate(items))
+    plan: LanguagePlan | VisionPlan
+    if language_only:
+        plan = LanguagePlan(
+            reasoning_and_reflection=reasoning, language_plan=language_plan, executable_plan=items
+        )
+    else:
+        plan = VisionPlan(
+            visual_state_description=visual_state,
+            reasoning_and_reflection=reasoning,
+            language_plan=language_plan,
+            executable_plan=items,
+        )
+    return plan.model_dump_json()

@@ -32,7 +32,7 @@ class PlanItem(BaseModel):
 
 
 class LanguagePlan(BaseModel):
-    """The language-only plan (`llm_generation_guide`)."""
+    """The language-only plan (`llm_generation_guide`); field order is the harness's."""
 
     model_config = ConfigDict(extra="ignore")
     reasoning_and_reflection: str = ""
@@ -40,10 +40,14 @@ class LanguagePlan(BaseModel):
     executable_plan: list[PlanItem] = Field(default_factory=list)
 
 
-class VisionPlan(LanguagePlan):
-    """The vision plan (`vlm_generation_guide`)."""
+class VisionPlan(BaseModel):
+    """The vision plan (`vlm_generation_guide`); field order is the harness's."""
 
+    model_config = ConfigDict(extra="ignore")
     visual_state_description: str = ""
+    reasoning_and_reflection: str = ""
+    language_plan: str = ""
+    executable_plan: list[PlanItem] = Field(default_factory=list)
 
 
 def embodied_planning_schema(language_only: bool = False) -> dict[str, Any]:

@@ -29,6 +29,8 @@ def test_a_good_plan_succeeds_in_one_call():
     assert [s.action_id for s in result.steps] == [NAV_SOFA, PICK_WRENCH, NAV_LEFT, PLACE_LEFT]
     assert result.steps[0].model_text is not None and result.steps[1].model_text is None
     assert rec.stop_reason == "success"
+    first = result.steps[0].timings
+    assert first.runtime_s > 0 and first.env_s > 0 and result.steps[1].timings.model_s == 0.0
 
 
 def test_failure_stops_the_plan_and_the_history_reaches_the_next_prompt():

@@ -106,3 +106,18 @@ def test_response_format_wrapper(habitat_actions):
     rf = response_format(embodied_planning_schema())
     assert rf["type"] == "json_schema" and rf["json_schema"]["name"] == "embodied_planning"
     json.dumps(rf)
+
+
+def test_plan_models_match_the_harness_fields(habitat_actions):
+    from agent_runtime.plan_text import plan_text
+    from agent_runtime.schemas import LanguagePlan, VisionPlan
+
+    assert list(VisionPlan.model_fields) == embodied_planning_schema()["required"]
+    assert (
+        list(LanguagePlan.model_fields) == embodied_planning_schema(language_only=True)["required"]
+    )
+    for language_only in (True, False):
+        text = plan_text([12, 33], habitat_actions, language_only=language_only, reasoning="r")
+        obj = json.loads(text)
+        jsonschema.validate(obj, constrained_plan_schema(habitat_actions, language_only))
+        assert list(obj) == embodied_planning_schema(language_only)["required"]
