@@ -14,6 +14,7 @@ from __future__ import annotations
 import ast
 import json
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -61,12 +62,8 @@ class _Rejected:
     reason: str
 
 
-def _outermost_object(text: str) -> str | None:
-    """The first balanced {...} span, aware of single- and double-quoted strings."""
-    start = text.find("{")
-    if start < 0:
-        return None
-    depth = 0
+def _unquoted(text: str, quotes: str, start: int = 0) -> Iterator[tuple[int, str]]:
+    """(index, char) of every character outside the strings quoted with `quotes`."""
     quote: str | None = None
     escaped = False
     for i in range(start, len(text)):
@@ -78,9 +75,20 @@ def _outermost_object(text: str) -> str | None:
                 escaped = True
             elif ch == quote:
                 quote = None
-        elif ch in "\"'":
+        elif ch in quotes:
             quote = ch
-        elif ch == "{":
+        else:
+            yield i, ch
+
+
+def _outermost_object(text: str) -> str | None:
+    """The first balanced {...} span, aware of single- and double-quoted strings."""
+    start = text.find("{")
+    if start < 0:
+        return None
+    depth = 0
+    for i, ch in _unquoted(text, "\"'", start):
+        if ch == "{":
             depth += 1
         elif ch == "}":
             depth -= 1
@@ -90,27 +98,12 @@ def _outermost_object(text: str) -> str | None:
 
 
 def _drop_trailing_commas(text: str) -> str:
-    out: list[str] = []
-    quote: str | None = None
-    escaped = False
-    for i, ch in enumerate(text):
-        if quote:
-            out.append(ch)
-            if escaped:
-                escaped = False
-            elif ch == "\\":
-                escaped = True
-            elif ch == quote:
-                quote = None
-            continue
-        if ch == '"':
-            quote = ch
-        if ch == ",":
-            rest = text[i + 1 :].lstrip()
-            if rest[:1] in ("}", "]"):
-                continue
-        out.append(ch)
-    return "".join(out)
+    drop = {
+        i
+        for i, ch in _unquoted(text, '"')
+        if ch == "," and text[i + 1 :].lstrip()[:1] in ("}", "]")
+    }
+    return "".join(ch for i, ch in enumerate(text) if i not in drop)
 
 
 def _try_json(text: str) -> Any:

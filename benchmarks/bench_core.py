@@ -41,10 +41,16 @@ def main() -> None:
     builder = EBPromptBuilder()
     history = [HistoryEntry(12, "Last action executed successfully.")] * 10
     text = plan_text([12, 33, 6, 50], actions, language_only=False, reasoning="x" * 500)
-    print(f"prompt renders/s (10-step history): {rate(lambda: builder.render_text('Move the apple to the sofa', actions, history), 2000):,.0f}")
-    print(f"plan parses/s (clean JSON):          {rate(lambda: parse_plan(text, actions), 20000):,.0f}")
+    print(
+        f"prompt renders/s (10-step history): {rate(lambda: builder.render_text('Move the apple to the sofa', actions, history), 2000):,.0f}"
+    )
+    print(
+        f"plan parses/s (clean JSON):          {rate(lambda: parse_plan(text, actions), 20000):,.0f}"
+    )
     fenced = "Here you go:\n```json\n" + text.replace('"', "'") + "\n```"
-    print(f"plan parses/s (fenced python dict):  {rate(lambda: parse_plan(fenced, actions), 5000):,.0f}")
+    print(
+        f"plan parses/s (fenced python dict):  {rate(lambda: parse_plan(fenced, actions), 5000):,.0f}"
+    )
     info_env = resolve_env("habitat")
     for spec, rho in (("expert", 0.0), ("expert", 0.3), ("random", 0.0)):
         with tempfile.TemporaryDirectory() as tmp:

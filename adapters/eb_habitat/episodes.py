@@ -16,15 +16,9 @@ from typing import Any
 from adapters.eb_habitat.data import HabitatData
 from adapters.eb_habitat.goals import substitute
 from adapters.eb_habitat.sim import HabState
+from agent_runtime.envs import HABITAT_SPLITS
 
-SPLITS = (
-    "base",
-    "common_sense",
-    "complex_instruction",
-    "spatial_relationship",
-    "visual_appearance",
-    "long_horizon",
-)
+SPLITS = HABITAT_SPLITS
 EPISODES_PER_SPLIT = 50
 
 
