@@ -22,6 +22,7 @@ from agent_runtime.errors import AgentRuntimeError, ConfigError
 from agent_runtime.parsing import NAME_POLICIES
 from agent_runtime.policies import make_policy, registered
 from agent_runtime.prompting import EBPromptBuilder, HistoryEntry, PromptOptions
+from agent_runtime.report import Run, load_run, table6_rows, table8_rows, text_table, write_html
 from agent_runtime.runner import RunConfig, run_episodes
 
 log = logging.getLogger("agent_runtime")
@@ -108,6 +109,7 @@ def run_parser() -> argparse.ArgumentParser:
         "--no-repair", action="store_true", help="parse like the harness: raw json.loads only"
     )
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--no-report", action="store_true", help="do not write report.html")
     _prompt_args(ap)
     return ap
 
@@ -152,36 +154,37 @@ def _description(args: argparse.Namespace, env_id: str, ids: list[str]) -> dict[
     }
 
 
-def format_summary(summary: dict[str, Any], out_dir: Path) -> str:
-    rows = [("split", "episodes", "success", "progress")]
-    for name, s in summary["splits"].items():
-        rows.append(
-            (name, str(s["episodes"]), f"{s['success_rate']:.3f}", f"{s['task_progress']:.3f}")
-        )
+def format_summary(summary: dict[str, Any], run: Run | None = None) -> str:
+    """The end-of-run printout: success and progress per split, Tables 6 and 8, totals."""
+    rows = [
+        [name, str(s["episodes"]), f"{s['success_rate']:.3f}", f"{s['task_progress']:.3f}"]
+        for name, s in summary["splits"].items()
+    ]
     rows.append(
-        (
+        [
             "all",
             str(summary["episodes"]),
             f"{summary['success_rate']:.3f}",
             f"{summary['task_progress']:.3f}",
-        )
+        ]
     )
-    widths = [max(len(r[i]) for r in rows) for i in range(4)]
-    lines = [
-        "  ".join(
-            c.ljust(w) if i == 0 else c.rjust(w)
-            for i, (c, w) in enumerate(zip(r, widths, strict=True))
+    blocks = [text_table("Success by split", ["split", "episodes", "success", "progress"], rows)]
+    if run is not None:
+        blocks.append(
+            text_table(
+                "Error persistence (INFUSER Table 6)", ["metric", run.label], table6_rows([run])
+            )
         )
-        for r in rows
-    ]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    lines.insert(len(lines) - 1, "  ".join("-" * w for w in widths))
-    ep = summary["error_persistence"]
-    lines += [
+        blocks.append(
+            text_table(
+                "Failure modes (INFUSER Table 8)", ["failure type", run.label], table8_rows([run])
+            )
+        )
+    lines = [
+        "\n\n".join(blocks),
         "",
         f"env {summary['env']}  policy {summary['policy']}  wall {summary['wall_seconds']:.1f}s",
         f"failed actions {summary['failed_actions']} (injected {summary['injected_failures']}), "
-        f"recovery rate {ep['recovery_rate']:.1f}%, "
         f"episodes with failures {summary['episodes_with_failures']}, "
         f"of which succeeded {summary['recovered_episodes']}",
         f"parse errors {summary['parse_errors']}, invalid outputs {summary['invalid_outputs']}, "
@@ -193,7 +196,6 @@ def format_summary(summary: dict[str, Any], out_dir: Path) -> str:
             "episodes that ended on a policy error (see errors.jsonl; --resume retries them): "
             f"{summary['episode_errors']}"
         )
-    lines.append(f"results: {out_dir}")
     return "\n".join(lines)
 
 
@@ -258,7 +260,11 @@ async def _run(args: argparse.Namespace) -> int:
             f"resumed: {outcome.skipped} episodes were already finished, ran {outcome.ran}",
             file=sys.stderr,
         )
-    print(format_summary(outcome.summary, out))
+    run = load_run(out)
+    print(format_summary(outcome.summary, run))
+    print(f"results: {out}")
+    if not args.no_report:
+        print(f"report: {write_html([run], out / 'report.html')}")
     return 0
 
 

@@ -291,6 +291,7 @@ class EpisodeRunner:
                     success=ok,
                     reward=float(reward),
                     task_progress=float(info.get("task_progress", ep.progress)),
+                    failure_context=info.get("failure_context"),
                     timings=Timings(
                         model_s=call.model_s if k == 0 else 0.0,
                         env_s=env_s,

@@ -91,3 +91,33 @@ def summarize(
         "episode_errors": errors,
         "wall_seconds": wall_seconds,
     }
+
+
+def streak_lengths(outcomes: list[list[bool]]) -> dict[int, int]:
+    """How many maximal runs of consecutive failed actions have each length."""
+    counts: dict[int, int] = {}
+    for episode in outcomes:
+        run = 0
+        for ok in [*episode, True]:
+            if not ok:
+                run += 1
+            elif run:
+                counts[run] = counts.get(run, 0) + 1
+                run = 0
+    return dict(sorted(counts.items()))
+
+
+def recovery_within(outcomes: list[list[bool]], max_k: int = 5) -> dict[int, float]:
+    """For k = 1..max_k, the percentage of failed actions followed by a success within k actions."""
+    distances: list[int | None] = []
+    for episode in outcomes:
+        for t, ok in enumerate(episode):
+            if ok:
+                continue
+            nxt = next((j - t for j in range(t + 1, len(episode)) if episode[j]), None)
+            distances.append(nxt)
+    total = len(distances)
+    return {
+        k: (100.0 * sum(1 for d in distances if d is not None and d <= k) / total if total else 0.0)
+        for k in range(1, max_k + 1)
+    }

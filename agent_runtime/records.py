@@ -44,6 +44,8 @@ class StepRecord(BaseModel):
     reward: float = 0.0
     task_progress: float | None = None
     injected: dict[str, Any] | None = None
+    # Simulator facts at a failed action (symbolic envs only), read by the failure taxonomy.
+    failure_context: dict[str, Any] | None = None
     timings: Timings = Field(default_factory=Timings)
     usage: UsageRecord | None = None
 

@@ -15,7 +15,8 @@ from agent_runtime.episode import EpisodeConfig, run_episode
 from agent_runtime.metrics import summarize
 from agent_runtime.policies.base import Policy
 from agent_runtime.records import EpisodeRecord
-from agent_runtime.results import ERRORS, ResultsDir, read_jsonl
+from agent_runtime.results import ERRORS, STEPS, ResultsDir, read_jsonl
+from agent_runtime.taxonomy import failure_taxonomy, load_rules
 
 
 @dataclass
@@ -95,5 +96,7 @@ async def run_episodes(
         time.perf_counter() - started,
         errors,
     )
+    steps = [s for s in read_jsonl(config.out_dir / STEPS) if s.get("episode_id") in wanted]
+    summary["failure_taxonomy"] = failure_taxonomy(steps, load_rules(info.prompt_family))
     results.write_summary(summary)
     return RunOutcome(summary, records, skipped=len(config.episode_ids) - len(todo), ran=len(todo))

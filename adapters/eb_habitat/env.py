@@ -25,7 +25,7 @@ from adapters.eb_habitat.episodes import (
 from adapters.eb_habitat.expert import expert_plan
 from adapters.eb_habitat.goals import evaluate
 from adapters.eb_habitat.progress import ProgressMonitor
-from adapters.eb_habitat.sim import HabState, SimOptions, apply_action
+from adapters.eb_habitat.sim import HabState, SimOptions, apply_action, failure_context
 
 MAX_EPISODE_STEPS = 30  # EBHabEnv._max_episode_steps
 MAX_INVALID_ACTIONS = 10  # EBHabEnv._max_invalid_actions
@@ -104,6 +104,7 @@ class HabitatEnv(gym.Env[dict[str, str], np.int64]):
             )
         act = self.data.actions[int(action)]
         before = self._monitor.progress
+        context = failure_context(self.state, self.data, act, self.sim_options)
         ok, feedback = apply_action(self.state, self.data, act, self.sim_options)
         self._steps += 1
         self._invalid += 0 if ok else 1
@@ -133,6 +134,8 @@ class HabitatEnv(gym.Env[dict[str, str], np.int64]):
             "num_invalid_actions": self._invalid,
             "instruction": self.episode.instruction,
         }
+        if not ok:
+            info["failure_context"] = context
         return self._obs(), reward, terminated, truncated, info
 
     def render(self) -> str | None:

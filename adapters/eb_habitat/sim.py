@@ -130,3 +130,26 @@ def apply_action(
         label = _cabinet_label(action, options)
         return True, f"{OK} and now cabinet {label} is {'open' if want_open else 'closed'}."
     raise ValueError(f"unknown action kind {kind!r}")
+
+
+def failure_context(
+    state: HabState, data: HabitatData, action: HabAction, options: SimOptions
+) -> dict[str, object]:
+    """Facts about the state at a failed action, for the failure taxonomy (not shown to the model)."""
+    ctx: dict[str, object] = {"holding": state.holding is not None, "robot_at": state.robot_at}
+    if action.kind == "pick":
+        free = [i for i in state.instances(action.arg) if i != state.holding]
+        near = [i for i in free if robot_near(state, data, state.obj_loc[i])]
+        ctx["target_exists"] = bool(free)
+        ctx["target_here"] = bool(near)
+        ctx["target_enclosed_here"] = any(
+            is_enclosed(state, data, state.obj_loc[i], options) for i in near
+        )
+    elif action.kind in ("place", "open_fridge", "close_fridge", "open_cab", "close_cab"):
+        ctx["at_target"] = robot_near(state, data, action.arg)
+        if action.kind.endswith("fridge"):
+            ctx["already_in_state"] = state.fridge_open == action.kind.startswith("open")
+        elif action.kind.endswith("cab"):
+            is_open = state.cab_open.get(action.arg, False)
+            ctx["already_in_state"] = is_open == action.kind.startswith("open")
+    return ctx

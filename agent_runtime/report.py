@@ -1,0 +1,320 @@
+"""Run reports: the paper's tables (success by split, Table 6, Table 8) and a self-contained HTML.
+
+Everything is computed from a run directory's files, so any run, old or new, can be reported
+and several runs compared side by side. matplotlib is imported only when the HTML is written.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from agent_runtime.envs import ENVS
+from agent_runtime.errors import ResultsError
+from agent_runtime.metrics import error_persistence, recovery_within, streak_lengths
+from agent_runtime.records import EpisodeRecord
+from agent_runtime.results import CONFIG, EPISODES, STEPS, read_jsonl
+from agent_runtime.taxonomy import PLANNING, REASONING, SUBTYPE_LABELS, failure_taxonomy, load_rules
+
+
+@dataclass
+class Run:
+    path: Path
+    label: str
+    config: dict[str, Any]
+    episodes: list[EpisodeRecord]
+    steps: list[dict[str, Any]]
+
+    @property
+    def outcomes(self) -> list[list[bool]]:
+        return [e.action_outcomes for e in self.episodes]
+
+    @property
+    def family(self) -> str:
+        env = self.config.get("env") or (self.episodes[0].env if self.episodes else "")
+        info = ENVS.get(str(env))
+        return info.prompt_family if info else "eb_habitat"
+
+    def taxonomy(self) -> dict[str, Any]:
+        return failure_taxonomy(self.steps, load_rules(self.family))
+
+
+def load_run(path: Path, label: str | None = None) -> Run:
+    if not (path / EPISODES).exists():
+        raise ResultsError(f"{path} is not a run directory (no {EPISODES})")
+    config = (
+        json.loads((path / CONFIG).read_text(encoding="utf-8")) if (path / CONFIG).exists() else {}
+    )
+    episodes = [EpisodeRecord.model_validate(r) for r in read_jsonl(path / EPISODES)]
+    finished = {e.episode_id for e in episodes}
+    steps = [s for s in read_jsonl(path / STEPS) if s.get("episode_id") in finished]
+    return Run(path, label or path.name, config, episodes, steps)
+
+
+# -- text tables -------------------------------------------------------------------------------
+def text_table(title: str, header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    allrows = [list(header), *[list(r) for r in rows]]
+    widths = [max(len(r[i]) for r in allrows) for i in range(len(header))]
+
+    def fmt(r: Sequence[str]) -> str:
+        return "  ".join(
+            c.ljust(w) if i == 0 else c.rjust(w)
+            for i, (c, w) in enumerate(zip(r, widths, strict=True))
+        )
+
+    rule = "  ".join("-" * w for w in widths)
+    return "\n".join([title, fmt(allrows[0]), rule, *(fmt(r) for r in allrows[1:])])
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f}"
+
+
+def success_rows(runs: Sequence[Run]) -> list[list[str]]:
+    splits = sorted({e.split for r in runs for e in r.episodes})
+    rows = []
+    for split in [*splits, "all"]:
+        row = [split]
+        for run in runs:
+            eps = [e for e in run.episodes if split in ("all", e.split)]
+            row.append(
+                f"{_pct(sum(e.success for e in eps) / len(eps))} ({len(eps)})" if eps else "-"
+            )
+        rows.append(row)
+    return rows
+
+
+TABLE6_ROWS: list[tuple[str, str, Callable[[Any], str]]] = [
+    ("Total Errors", "total_errors", lambda v: f"{v:,}"),
+    ("Total Streaks", "total_streaks", lambda v: f"{v:,}"),
+    ("Avg. Streak Length", "avg_streak_length", lambda v: f"{v:.2f}"),
+    ("Recovery Rate (%)", "recovery_rate", lambda v: f"{v:.1f}"),
+    ("Terminal Error Rate (%)", "terminal_error_rate", lambda v: f"{v:.1f}"),
+    ("Total Cascades", "total_cascades", lambda v: f"{v:,}"),
+    ("Avg. Cascade Length", "avg_cascade_length", lambda v: f"{v:.2f}"),
+    ("Step Success Rate (%)", "step_success_rate", lambda v: f"{v:.1f}"),
+    ("Avg. Failures/Episode", "avg_failures_per_episode", lambda v: f"{v:.2f}"),
+]
+
+
+def table6_rows(runs: Sequence[Run]) -> list[list[str]]:
+    figures = [error_persistence(r.outcomes) for r in runs]
+    return [[label, *(fmt(f[key]) for f in figures)] for label, key, fmt in TABLE6_ROWS]
+
+
+def table8_rows(runs: Sequence[Run]) -> list[list[str]]:
+    rows: list[list[str]] = []
+    tax = [r.taxonomy() for r in runs]
+    ep = [error_persistence(r.outcomes) for r in runs]
+    steps = [sum(e.num_steps for e in r.episodes) for r in runs]
+    success = [
+        sum(e.success for e in r.episodes) / len(r.episodes) if r.episodes else 0.0 for r in runs
+    ]
+    rows.append(["Total Steps", *(f"{s:,}" for s in steps)])
+    rows.append(["Total Failures", *(f"{t['total_failures']:,}" for t in tax)])
+    rows.append(["Task Success Rate (%)", *(_pct(s) for s in success)])
+    rows.append(["Step Success Rate (%)", *(f"{e['step_success_rate']:.1f}" for e in ep)])
+    rows.append(["Avg. Failures/Episode", *(f"{e['avg_failures_per_episode']:.1f}" for e in ep)])
+    rows.append(["Planning Errors", *(str(t["planning_errors"]) for t in tax)])
+    rows.append(
+        [
+            "Reasoning Errors",
+            *(str(t["reasoning_errors"] - t["subtypes"]["termination"]) for t in tax),
+        ]
+    )
+    for sub in (*PLANNING, *REASONING, "unclassified"):
+        label = (
+            "  "
+            + SUBTYPE_LABELS[sub]
+            + (" (empty plan, unfinished)" if sub == "termination" else "")
+        )
+        rows.append([label, *(str(t["subtypes"][sub]) for t in tax)])
+    return rows
+
+
+def table_sections(runs: Sequence[Run]) -> list[tuple[str, list[str], list[list[str]]]]:
+    """(title, header, rows) of the three tables, shared by the text and HTML renderings."""
+    labels = [r.label for r in runs]
+    return [
+        ("Success rate by split, % (episodes)", ["split", *labels], success_rows(runs)),
+        ("Error persistence (INFUSER Table 6)", ["metric", *labels], table6_rows(runs)),
+        ("Failure modes (INFUSER Table 8)", ["failure type", *labels], table8_rows(runs)),
+    ]
+
+
+def render_tables(runs: Sequence[Run]) -> str:
+    return "\n\n".join(text_table(*section) for section in table_sections(runs))
+
+
+# -- HTML ---------------------------------------------------------------------------------------
+def _png(fig: Any) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100, bbox_inches="tight")
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _bars(
+    plt: Any, title: str, categories: list[str], series: dict[str, list[float]], ylabel: str
+) -> str:
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    n = max(1, len(series))
+    width = 0.8 / n
+    for i, (label, values) in enumerate(series.items()):
+        ax.bar([x + i * width for x in range(len(categories))], values, width, label=label)
+    ax.set_xticks([x + 0.4 - width / 2 for x in range(len(categories))])
+    ax.set_xticklabels(categories, rotation=20, ha="right", fontsize=8)
+    ax.set_title(title)
+    ax.set_ylabel(ylabel)
+    if n > 1:
+        ax.legend(fontsize=8)
+    url = _png(fig)
+    plt.close(fig)
+    return url
+
+
+def plots(runs: Sequence[Run]) -> dict[str, str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    splits = sorted({e.split for r in runs for e in r.episodes})
+    success = {
+        r.label: [
+            100
+            * sum(e.success for e in r.episodes if e.split == s)
+            / max(1, sum(e.split == s for e in r.episodes))
+            for s in splits
+        ]
+        for r in runs
+    }
+    streaks = [streak_lengths(r.outcomes) for r in runs]
+    lengths = sorted({k for s in streaks for k in s}) or [1]
+    rec = [recovery_within(r.outcomes) for r in runs]
+    tax = [r.taxonomy()["subtypes"] for r in runs]
+    subtypes = [
+        s for s in (*PLANNING, *REASONING, "unclassified") if any(t[s] for t in tax)
+    ] or list(PLANNING)
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    for r, curve in zip(runs, rec, strict=True):
+        ax.plot(list(curve), list(curve.values()), marker="o", label=r.label)
+    ax.set_xticks(range(1, 6))
+    ax.set_xlabel("k (actions after the failure)")
+    ax.set_ylabel("% of failures recovered")
+    ax.set_ylim(0, 100)
+    ax.set_title("Recovery within k steps")
+    ax.legend(fontsize=8)
+    recovery_png = _png(fig)
+    plt.close(fig)
+    return {
+        "Success per split": _bars(plt, "Success per split", splits, success, "success %"),
+        "Error streak lengths": _bars(
+            plt,
+            "Streak-length distribution",
+            [str(k) for k in lengths],
+            {
+                r.label: [float(s.get(k, 0)) for k in lengths]
+                for r, s in zip(runs, streaks, strict=True)
+            },
+            "streaks",
+        ),
+        "Recovery within k steps": recovery_png,
+        "Failure categories": _bars(
+            plt,
+            "Failure categories",
+            [SUBTYPE_LABELS[s] for s in subtypes],
+            {r.label: [float(t[s]) for s in subtypes] for r, t in zip(runs, tax, strict=True)},
+            "failed actions",
+        ),
+    }
+
+
+def _html_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows
+    )
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _episode_details(run: Run) -> str:
+    by_episode: dict[str, list[dict[str, Any]]] = {}
+    for s in run.steps:
+        by_episode.setdefault(str(s["episode_id"]), []).append(s)
+    parts = []
+    for e in run.episodes:
+        rows = []
+        for s in by_episode.get(e.episode_id, []):
+            rows.append(
+                [
+                    "" if s.get("env_step") is None else str(s["env_step"]),
+                    str(s.get("planner_step", "")),
+                    s.get("action_name") or s.get("status", ""),
+                    s.get("feedback") or s.get("parse_error") or "",
+                    {True: "ok", False: "FAILED", None: ""}[s.get("success")],
+                    (s.get("injected") or {}).get("kind", ""),
+                    s.get("reasoning") or "",
+                ]
+            )
+        mark = "✔" if e.success else "✘"
+        summary = (
+            f"{mark} {html.escape(e.episode_id)} — {html.escape(e.instruction)} "
+            f"({e.num_steps} steps, {e.failed_actions} failed, {e.stop_reason})"
+        )
+        table = _html_table(
+            ["step", "call", "action", "feedback", "result", "injected", "reasoning"], rows
+        )
+        parts.append(f"<details><summary>{summary}</summary>{table}</details>")
+    return "\n".join(parts)
+
+
+CSS = """
+body{font-family:system-ui,sans-serif;margin:2em;max-width:1200px;color:#222}
+table{border-collapse:collapse;margin:0.5em 0 1.5em}
+td,th{border:1px solid #ccc;padding:3px 8px;font-size:13px}
+th{background:#f3f3f3}td{vertical-align:top}details{margin:2px 0}
+summary{cursor:pointer;font-size:14px}img{max-width:100%;margin:0.5em 0}
+h2{border-bottom:1px solid #ddd;padding-bottom:4px}
+"""
+
+
+def write_html(runs: Sequence[Run], path: Path) -> Path:
+    header = ["", *(r.label for r in runs)]
+    sections = [
+        "<h2>Success rate by split, % (episodes)</h2>"
+        + _html_table(["split", *header[1:]], success_rows(runs)),
+        "<h2>Error persistence (INFUSER Table 6)</h2>"
+        + _html_table(["metric", *header[1:]], table6_rows(runs)),
+        "<h2>Failure modes (INFUSER Table 8)</h2>"
+        + _html_table(["failure type", *header[1:]], table8_rows(runs)),
+    ]
+    for title, url in plots(runs).items():
+        sections.append(
+            f'<h2>{html.escape(title)}</h2><img alt="{html.escape(title)}" src="{url}">'
+        )
+    for run in runs:
+        sections.append(f"<h2>Episodes: {html.escape(run.label)}</h2>{_episode_details(run)}")
+    runs_list = "".join(
+        "<li><b>{}</b>: {} — env {}, policy {}, {} episodes</li>".format(
+            html.escape(r.label),
+            html.escape(str(r.path)),
+            html.escape(str(r.config.get("env", "?"))),
+            html.escape(str(r.config.get("policy", "?"))),
+            len(r.episodes),
+        )
+        for r in runs
+    )
+    doc = (
+        "<!DOCTYPE html><html><head><meta charset='utf-8'><title>infuser-runtime report</title>"
+        f"<style>{CSS}</style></head><body><h1>infuser-runtime report</h1><ul>{runs_list}</ul>"
+        + "\n".join(sections)
+        + "</body></html>"
+    )
+    path.write_text(doc, encoding="utf-8")
+    return path
