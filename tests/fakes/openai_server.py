@@ -1,7 +1,7 @@
 """A fake OpenAI-compatible server on loopback (real HTTP, real JSON protocol).
 
 Run in-process with `FakeOpenAIServer(reply=...)` as a context manager, or as a script:
-`python -m tests.fakes.openai_server PORT_FILE [DELAY_S]`.
+`python -m tests.fakes.openai_server PORT_FILE [DELAY_S] [LIFETIME_S]` (it stops by itself).
 """
 
 from __future__ import annotations
@@ -23,6 +23,11 @@ NAV_SOFA_PLAN = json.dumps(
 )
 
 
+class _Server(ThreadingHTTPServer):
+    daemon_threads = True
+    request_queue_size = 256  # socketserver's default backlog of 5 drops concurrent connects
+
+
 class FakeOpenAIServer:
     def __init__(
         self,
@@ -41,6 +46,9 @@ class FakeOpenAIServer:
         server = self
 
         class Handler(BaseHTTPRequestHandler):
+            protocol_version = "HTTP/1.1"  # keep-alive, as real model servers do
+            disable_nagle_algorithm = True  # headers and body go out as two writes
+
             def log_message(self, *args: Any) -> None:
                 return None
 
@@ -100,7 +108,7 @@ class FakeOpenAIServer:
                     },
                 )
 
-        self._httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self._httpd = _Server(("127.0.0.1", 0), Handler)
         self.port = self._httpd.server_address[1]
         self.base_url = f"http://127.0.0.1:{self.port}/v1"
         self._thread = threading.Thread(target=self._httpd.serve_forever, daemon=True)
@@ -115,10 +123,12 @@ class FakeOpenAIServer:
 
 
 if __name__ == "__main__":
-    port_file, delay = sys.argv[1], float(sys.argv[2]) if len(sys.argv) > 2 else 0.0
+    port_file = sys.argv[1]
+    delay = float(sys.argv[2]) if len(sys.argv) > 2 else 0.0
+    lifetime = float(sys.argv[3]) if len(sys.argv) > 3 else 120.0
     with FakeOpenAIServer(delay=delay) as srv:
         with open(port_file, "w") as fh:
             fh.write(str(srv.port))
-        deadline = time.time() + 120  # bounded: stops by itself
+        deadline = time.time() + lifetime  # bounded: stops by itself
         while time.time() < deadline:
             time.sleep(0.2)

@@ -1,0 +1,28 @@
+"""The on-demand benchmarks still run (tiny sizes; the figures themselves are not asserted)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from tests.conftest import REPO
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["benchmarks/bench_decision.py", "--repeat", "20"],
+        ["benchmarks/bench_prefix.py", "--episodes", "4"],
+        ["benchmarks/bench_concurrency.py", "--delay", "0.01", "--levels", "2"],
+        ["benchmarks/bench_core.py", "--episodes", "6"],
+    ],
+    ids=lambda a: a[0],
+)
+def test_benchmark_runs(args):
+    proc = subprocess.run(
+        [sys.executable, *args], cwd=REPO, capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip()
