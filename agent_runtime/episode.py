@@ -17,18 +17,12 @@ from typing import Any, Literal
 import gymnasium
 
 from agent_runtime.actions import ActionSpace
+from agent_runtime.decision import Decision, DecisionSettings, decide, render, response_schema
 from agent_runtime.errors import AgentRuntimeError, ConfigError, MalformedOutput
-from agent_runtime.parsing import NamePolicy, ParseResult, parse_plan
-from agent_runtime.policies.base import Generation, GenerationRequest, Policy, PolicyContext
-from agent_runtime.prompting import (
-    ChatTurn,
-    EBPromptBuilder,
-    HistoryEntry,
-    PromptOptions,
-    prompt_sha256,
-)
-from agent_runtime.records import EpisodeRecord, StepRecord, StepStatus, Timings, UsageRecord
-from agent_runtime.schemas import constrained_plan_schema, embodied_planning_schema
+from agent_runtime.parsing import NamePolicy
+from agent_runtime.policies.base import Generation, Policy, PolicyContext
+from agent_runtime.prompting import ChatTurn, EBPromptBuilder, HistoryEntry, PromptOptions
+from agent_runtime.records import EpisodeRecord, StepRecord, Timings, UsageRecord
 
 SchemaMode = Literal["generic", "constrained", "none"]
 
@@ -50,44 +44,16 @@ class EpisodeConfig:
         if self.schema not in ("generic", "constrained", "none"):
             raise ConfigError(f"schema must be generic, constrained or none; got {self.schema!r}")
 
+    @property
+    def settings(self) -> DecisionSettings:
+        return DecisionSettings(self.name_policy, self.repair, self.temperature, self.max_tokens)
+
 
 @dataclass
 class EpisodeResult:
     record: EpisodeRecord
     steps: list[StepRecord]
     error: str | None = None  # set when the episode ended on a policy/backend failure
-
-
-@dataclass
-class _Call:
-    """One model call: what every step record of its plan refers to."""
-
-    planner_step: int
-    prompt_sha256: str
-    model_s: float
-    runtime_s: float  # prompt rendering + parsing: the runtime's own share of the call
-    generation: Generation
-    parsed: ParseResult
-
-    def record(self, first: bool, status: StepStatus, **fields: Any) -> StepRecord:
-        usage = self.generation.usage
-        head: dict[str, Any] = {}
-        if first:
-            diag = self.parsed.diagnostics
-            head = {
-                "model_text": self.generation.text,
-                "repairs": list(diag.repairs),
-                "parse_notes": list(diag.errors),
-                "usage": UsageRecord(**dataclasses.asdict(usage)) if usage else None,
-            }
-        return StepRecord(
-            planner_step=self.planner_step,
-            prompt_sha256=self.prompt_sha256,
-            status=status,
-            injected=self.generation.metadata.get("injected"),
-            **head,
-            **fields,
-        )
 
 
 @dataclass
@@ -152,7 +118,9 @@ class EpisodeRunner:
         self.language_only = self.config.prompt.language_only or self._image() is None
         options = dataclasses.replace(self.config.prompt, language_only=self.language_only)
         self.builder = EBPromptBuilder(self.config.prompt_family, options)
-        self.schema = self._response_schema()
+        self.schema = response_schema(
+            self.config.schema, self.actions, self.language_only, self.config.max_text_length
+        )
         ep = _Episode(episode_id)
         while not ep.stop_reason:
             call = await self._call(ep)
@@ -162,7 +130,7 @@ class EpisodeRunner:
                 self._unusable(ep, call)
                 continue
             if self.config.prompt.chat_history:
-                ep.turns.append(ChatTurn(self._last_text, self._image(), call.generation.text))
+                ep.turns.append(ChatTurn(call.prompt.text, self._image(), call.generation.text))
             await self._execute(ep, call)
         split = str(info.get("split", episode_id.partition("/")[0]))
         record = _episode_record(
@@ -174,23 +142,17 @@ class EpisodeRunner:
     def _image(self) -> str | None:
         return self.obs.get("image_url") if isinstance(self.obs, dict) else None
 
-    def _response_schema(self) -> dict[str, Any] | None:
-        if self.config.schema == "none":
-            return None
-        if self.config.schema == "constrained":
-            return constrained_plan_schema(
-                self.actions, self.language_only, max_text_length=self.config.max_text_length
-            )
-        return embodied_planning_schema(self.language_only)
-
-    async def _call(self, ep: _Episode) -> _Call | None:
-        render_start = time.perf_counter()
+    async def _call(self, ep: _Episode) -> Decision | None:
         text_obs = self.obs.get("text") if isinstance(self.obs, dict) else None
-        messages, text = self.builder.messages(
-            self.instruction, self.actions, ep.history, self._image(), ep.turns, text_obs
+        prompt = render(
+            self.builder,
+            self.instruction,
+            self.actions,
+            ep.history,
+            self._image(),
+            ep.turns,
+            text_obs,
         )
-        self._last_text = text
-        sha = prompt_sha256(text)
         ctx = PolicyContext(
             ep.episode_id,
             self.instruction,
@@ -200,18 +162,12 @@ class EpisodeRunner:
             self.language_only,
             getattr(self.env.unwrapped, "expert_plan", None),
             self.seed,
-        )
-        request = GenerationRequest(
-            messages,
-            self.schema,
-            temperature=self.config.temperature,
-            max_tokens=self.config.max_tokens,
-            context=ctx,
+            image_url=self._image(),
+            observation_text=text_obs,
         )
         start = time.perf_counter()
-        render_s = start - render_start
         try:
-            generation = await self.policy.generate(request)
+            decision = await decide(self.policy, prompt, self.schema, ctx, self.config.settings)
         except AgentRuntimeError as exc:
             ep.error = f"{type(exc).__name__}: {exc}"
             ep.stop_reason = "policy_error"
@@ -220,24 +176,18 @@ class EpisodeRunner:
                     episode_id=ep.episode_id,
                     planner_step=ep.planner_steps,
                     status="policy_error",
-                    prompt_sha256=sha,
+                    prompt_sha256=prompt.sha256,
                     parse_error=ep.error,
                     timings=Timings(model_s=time.perf_counter() - start),
                 )
             )
             return None
-        model_s = time.perf_counter() - start
         ep.planner_steps += 1
-        ep.add_usage(generation)
-        ep.injected += bool(generation.metadata.get("injected"))
-        parse_start = time.perf_counter()
-        parsed = parse_plan(
-            generation.text, self.actions, self.config.name_policy, self.config.repair
-        )
-        runtime_s = render_s + time.perf_counter() - parse_start
-        return _Call(ep.planner_steps - 1, sha, model_s, runtime_s, generation, parsed)
+        ep.add_usage(decision.generation)
+        ep.injected += bool(decision.generation.metadata.get("injected"))
+        return decision
 
-    def _unusable(self, ep: _Episode, call: _Call) -> None:
+    def _unusable(self, ep: _Episode, call: Decision) -> None:
         """An empty plan ends the episode; any other unusable output costs an invalid credit."""
         err = call.parsed.error
         empty = call.parsed.empty
@@ -263,7 +213,7 @@ class EpisodeRunner:
         if ep.invalid >= self.config.max_invalid:
             ep.stop_reason = "invalid_limit"
 
-    async def _execute(self, ep: _Episode, call: _Call) -> None:
+    async def _execute(self, ep: _Episode, call: Decision) -> None:
         assert call.parsed.plan is not None
         budget = self.config.max_steps - ep.env_steps
         for k, action_id in enumerate(call.parsed.plan.action_ids[:budget]):

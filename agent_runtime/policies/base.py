@@ -31,6 +31,9 @@ class PolicyContext:
     language_only: bool
     expert: Callable[[], list[int]] | None = None
     seed: int = 0
+    # The current observation, for policies that forward it (the remote-server policy).
+    image_url: str | None = None
+    observation_text: str | None = None
 
     def rng(self, salt: str = "") -> random.Random:
         """A generator fixed by (seed, episode, call, salt): same draws at any concurrency."""

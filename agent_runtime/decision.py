@@ -1,0 +1,115 @@
+"""One decision: render the prompt, ask the policy, parse the plan. Shared by the episode loop
+and the policy server, so both send byte-identical prompts and apply the same parser."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from agent_runtime.actions import ActionSpace
+from agent_runtime.parsing import NamePolicy, ParseResult, parse_plan
+from agent_runtime.policies.base import Generation, GenerationRequest, Policy, PolicyContext
+from agent_runtime.prompting import ChatTurn, EBPromptBuilder, HistoryEntry, prompt_sha256
+from agent_runtime.records import StepRecord, StepStatus, UsageRecord
+from agent_runtime.schemas import constrained_plan_schema, embodied_planning_schema
+
+
+@dataclass(frozen=True)
+class DecisionSettings:
+    name_policy: NamePolicy = "trust-id"
+    repair: bool = True
+    temperature: float = 0.0
+    max_tokens: int = 2048
+
+
+@dataclass(frozen=True)
+class Prompt:
+    messages: list[dict[str, Any]]
+    text: str  # the text of the last user turn (what `agent-prompt` prints)
+    sha256: str
+    render_s: float
+
+
+def response_schema(
+    mode: str, actions: ActionSpace, language_only: bool, max_text_length: int | None = None
+) -> dict[str, Any] | None:
+    """The schema sent with each request: 'generic' (the harness's), 'constrained' or 'none'."""
+    if mode == "none":
+        return None
+    if mode == "constrained":
+        return constrained_plan_schema(actions, language_only, max_text_length=max_text_length)
+    return embodied_planning_schema(language_only)
+
+
+def render(
+    builder: EBPromptBuilder,
+    instruction: str,
+    actions: ActionSpace,
+    history: Sequence[HistoryEntry],
+    image_url: str | None = None,
+    turns: Sequence[ChatTurn] = (),
+    observation_text: str | None = None,
+) -> Prompt:
+    start = time.perf_counter()
+    messages, text = builder.messages(
+        instruction, actions, history, image_url, turns, observation_text
+    )
+    return Prompt(messages, text, prompt_sha256(text), time.perf_counter() - start)
+
+
+@dataclass
+class Decision:
+    prompt: Prompt
+    generation: Generation
+    parsed: ParseResult
+    model_s: float
+    runtime_s: float  # prompt rendering + parsing: the runtime's own share of the call
+    planner_step: int = 0
+
+    def record(self, first: bool, status: StepStatus, **fields: Any) -> StepRecord:
+        """A step record of this call; the model text and diagnostics go on the first only."""
+        usage = self.generation.usage
+        head: dict[str, Any] = {}
+        if first:
+            diag = self.parsed.diagnostics
+            head = {
+                "model_text": self.generation.text,
+                "repairs": list(diag.repairs),
+                "parse_notes": list(diag.errors),
+                "usage": UsageRecord(**dataclasses.asdict(usage)) if usage else None,
+            }
+        return StepRecord(
+            planner_step=self.planner_step,
+            prompt_sha256=self.prompt.sha256,
+            status=status,
+            injected=self.generation.metadata.get("injected"),
+            **head,
+            **fields,
+        )
+
+
+async def decide(
+    policy: Policy,
+    prompt: Prompt,
+    schema: dict[str, Any] | None,
+    context: PolicyContext,
+    settings: DecisionSettings,
+) -> Decision:
+    """Ask the policy and parse its answer. Policy failures (AgentRuntimeError) propagate."""
+    request = GenerationRequest(
+        prompt.messages,
+        schema,
+        temperature=settings.temperature,
+        max_tokens=settings.max_tokens,
+        context=context,
+    )
+    start = time.perf_counter()
+    generation = await policy.generate(request)
+    model_s = time.perf_counter() - start
+    parse_start = time.perf_counter()
+    parsed = parse_plan(generation.text, context.actions, settings.name_policy, settings.repair)
+    runtime_s = prompt.render_s + time.perf_counter() - parse_start
+    return Decision(prompt, generation, parsed, model_s, runtime_s, context.planner_step)
