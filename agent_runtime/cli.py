@@ -114,7 +114,28 @@ def run_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _policy_options(args: argparse.Namespace) -> dict[str, Any]:
+def _policy_options(args: argparse.Namespace, env_id: str) -> dict[str, Any]:
+    if args.policy.startswith(("http://", "https://")):
+        return {
+            "env": env_id,
+            "options": {
+                "prompt": args.prompt,
+                "n_shot": args.n_shot,
+                "language_only": args.language_only,
+                "chat_history": args.chat_history,
+                "env_feedback": not args.no_env_feedback,
+                "image_position": args.image_position,
+                "response_schema": args.schema,
+                "max_text_length": args.max_text_length,
+                "name_policy": args.name_policy,
+                "repair": not args.no_repair,
+                "temperature": args.temperature,
+                "max_tokens": args.max_tokens,
+            },
+            "api_key": args.api_key or os.environ.get("AGENT_API_KEY"),
+            "timeout": args.timeout,
+            "max_retries": args.max_retries,
+        }
     if not args.policy.startswith("openai"):
         return {}
     return {
@@ -206,7 +227,9 @@ async def _run(args: argparse.Namespace) -> int:
     if args.resume and args.out is None:
         raise ConfigError("--resume needs --out DIR (the run to continue)")
     ids = episode_ids(info, args.episodes, args.split)
-    policy = make_policy(args.policy, inject_failures=args.inject_failures, **_policy_options(args))
+    policy = make_policy(
+        args.policy, inject_failures=args.inject_failures, **_policy_options(args, info.env_id)
+    )
     if args.policy == "expert":
         print(
             "Using the built-in expert policy (a planner over the simulator's true state). "

@@ -132,6 +132,12 @@ class EpisodeRunner:
             if self.config.prompt.chat_history:
                 ep.turns.append(ChatTurn(call.prompt.text, self._image(), call.generation.text))
             await self._execute(ep, call)
+        end = getattr(self.policy, "end_episode", None)
+        if end is not None:
+            try:
+                await end(episode_id)
+            except AgentRuntimeError:
+                pass  # releasing a remote session is best effort
         split = str(info.get("split", episode_id.partition("/")[0]))
         record = _episode_record(
             ep, split, self.instruction, self.env_name, self.policy.name, started

@@ -11,6 +11,7 @@ AgentRuntimeError
 │   ├── EmptyPlan               the plan list is empty
 │   └── InvalidAction           first action id out of range, wrong type, or name mismatch
 ├── BackendError                a model backend failed after its retries
+│   └── BackendTimeout          ... by timing out
 └── ResultsError                a results directory cannot be resumed or written
 """
 
@@ -97,6 +98,10 @@ class InvalidAction(PlanParseError):
 
 class BackendError(AgentRuntimeError):
     """A model backend failed (after its retries)."""
+
+
+class BackendTimeout(BackendError):
+    """A model backend did not answer in time (after its retries)."""
 
 
 class ResultsError(AgentRuntimeError):

@@ -7,6 +7,7 @@ order EmbodiedBench's `planner/vlm_planner.py::process_prompt` does (ENV_REFEREN
 from __future__ import annotations
 
 import hashlib
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -211,3 +212,25 @@ class EBPromptBuilder:
             )
         msgs.append(self.user_message(text, image_url))
         return msgs, text
+
+
+_LISTING_LINE = re.compile(r"^action id (\d+): (.*?)(?:, |\.)?$")
+
+
+def actions_from_prompt(text: str) -> ActionSpace | None:
+    """Recover the action list from a prompt in the harness format ('action id i: name').
+
+    Used when a harness sends its own prompt (the OpenAI-compatible route): returns None unless
+    the ids found run 0..N-1 without gaps.
+    """
+    found: dict[int, str] = {}
+    for line in text.split("\n"):
+        m = _LISTING_LINE.match(line)
+        if m and int(m.group(1)) not in found:
+            found[int(m.group(1))] = m.group(2)
+    if not found or sorted(found) != list(range(len(found))):
+        return None
+    try:
+        return ActionSpace.of([found[i] for i in range(len(found))])
+    except ConfigError:
+        return None

@@ -184,3 +184,15 @@ def test_agent_prompt_cli_history_file(tmp_path, habitat_actions):
     bad.write_text('[{"action_id": 99}]')
     proc = _agent_prompt("--instruction", INSTR, "--history", str(bad))
     assert proc.returncode == 2 and b"outside 0..69" in proc.stderr
+
+
+def test_actions_are_recovered_from_a_rendered_prompt(habitat_actions):
+    from agent_runtime.prompting import actions_from_prompt
+
+    for variant in ("eb", "infuser"):
+        text = EBPromptBuilder(options=PromptOptions(variant=variant)).render_text(
+            INSTR, habitat_actions
+        )
+        assert actions_from_prompt(text) == habitat_actions
+    assert actions_from_prompt("no actions here") is None
+    assert actions_from_prompt("action id 1: a\naction id 2: b") is None  # does not start at 0

@@ -13,6 +13,7 @@ from agent_runtime.policies.base import (
     PolicyContext,
     Usage,
 )
+from agent_runtime.policies.inject import InjectPolicy
 
 # name -> "module:factory"; factories take keyword options.
 REGISTRY: dict[str, str] = {
@@ -24,11 +25,16 @@ REGISTRY: dict[str, str] = {
 
 
 def registered() -> list[str]:
-    return sorted("replay:FILE" if n == "replay" else n for n in REGISTRY)
+    return sorted(["http://HOST:PORT", *("replay:FILE" if n == "replay" else n for n in REGISTRY)])
 
 
 def make_policy(spec: str, inject_failures: float = 0.0, **options: Any) -> Policy:
     """Build a policy from `spec` ('expert', 'random', 'openai', 'replay:FILE')."""
+    if spec.startswith(("http://", "https://")):
+        from agent_runtime.policies.remote import RemotePolicy
+
+        remote: Policy = RemotePolicy(spec, **options)
+        return InjectPolicy(remote, inject_failures) if inject_failures > 0 else remote
     name, _, arg = spec.partition(":")
     if name not in REGISTRY or (name == "replay") != bool(arg):
         raise UnknownPolicy(spec, registered())
@@ -40,11 +46,7 @@ def make_policy(spec: str, inject_failures: float = 0.0, **options: Any) -> Poli
         policy = factory(**options)
     else:
         policy = factory()
-    if inject_failures > 0:
-        from agent_runtime.policies.inject import InjectPolicy
-
-        policy = InjectPolicy(policy, inject_failures)
-    return policy
+    return InjectPolicy(policy, inject_failures) if inject_failures > 0 else policy
 
 
 __all__ = [

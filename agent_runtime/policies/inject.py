@@ -95,5 +95,10 @@ class InjectPolicy:
         meta["injected"] = dict(chosen.__dict__)
         return Generation(text=text, usage=gen.usage, metadata=meta)
 
+    async def end_episode(self, episode_id: str) -> None:
+        end = getattr(self.inner, "end_episode", None)
+        if end is not None:
+            await end(episode_id)
+
     async def aclose(self) -> None:
         await self.inner.aclose()

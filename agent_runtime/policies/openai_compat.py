@@ -7,15 +7,13 @@ to `max_retries`; other 4xx fail at once. Failures surface as `BackendError`.
 
 from __future__ import annotations
 
-import asyncio
 from typing import Any
 
 import httpx
 
 from agent_runtime.errors import BackendError
 from agent_runtime.policies.base import Generation, GenerationRequest, Usage
-
-RETRY_STATUS = {408, 409, 429, 500, 502, 503, 504}
+from agent_runtime.policies.http_retry import request_with_retries
 
 
 class OpenAIPolicy:
@@ -65,27 +63,15 @@ class OpenAIPolicy:
         return body
 
     async def generate(self, request: GenerationRequest) -> Generation:
-        body = self.payload(request)
-        last_error = "no attempt made"
-        for attempt in range(self.max_retries + 1):
-            if attempt:
-                await asyncio.sleep(self.backoff * 2 ** (attempt - 1))
-            try:
-                response = await self._client.post("chat/completions", json=body)
-            except httpx.HTTPError as exc:
-                last_error = f"{type(exc).__name__}: {exc}"
-                continue
-            if response.status_code in RETRY_STATUS:
-                last_error = f"HTTP {response.status_code}: {response.text[:300]}"
-                continue
-            if response.status_code >= 400:
-                raise BackendError(
-                    f"HTTP {response.status_code} from {response.url}: {response.text[:500]}"
-                )
-            return _generation(response)
-        raise BackendError(
-            f"model server failed after {self.max_retries + 1} attempts: {last_error}"
+        response = await request_with_retries(
+            self._client,
+            "POST",
+            "chat/completions",
+            json=self.payload(request),
+            max_retries=self.max_retries,
+            backoff=self.backoff,
         )
+        return _generation(response)
 
     async def aclose(self) -> None:
         await self._client.aclose()

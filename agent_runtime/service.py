@@ -1,0 +1,478 @@
+"""The policy service behind `server.py`: stateless decisions, sessions, the OpenAI-compatible
+route. All logic lives here so the HTTP layer only validates, routes and maps errors."""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import binascii
+import itertools
+import secrets
+import time
+import uuid
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any, Literal
+
+from agent_runtime.actions import ActionSpace
+from agent_runtime.decision import Decision, DecisionSettings, decide, render, response_schema
+from agent_runtime.envs import EnvInfo, make_env, resolve_env
+from agent_runtime.errors import AgentRuntimeError, ConfigError
+from agent_runtime.policies.base import GenerationRequest, Policy, PolicyContext
+from agent_runtime.prompting import (
+    ChatTurn,
+    EBPromptBuilder,
+    HistoryEntry,
+    PromptOptions,
+    actions_from_prompt,
+)
+from agent_runtime.schemas import SCHEMA_NAME, constrained_plan_schema
+from agent_runtime.telemetry import ServerMetrics
+from agent_runtime.wire import (
+    ActOptions,
+    ActRequest,
+    ActResponse,
+    Diagnostics,
+    HistoryItem,
+    Observation,
+    PlanStep,
+    SessionAct,
+    SessionCall,
+    SessionCreate,
+    SessionCreated,
+    SessionView,
+    TimingsOut,
+    UsageOut,
+)
+
+
+class NotFound(AgentRuntimeError):
+    """An unknown session or model name (HTTP 404)."""
+
+
+class PayloadTooLarge(AgentRuntimeError):
+    """An image or body over its limit (HTTP 413)."""
+
+
+class BadRequest(AgentRuntimeError):
+    """A request the service cannot serve as asked (HTTP 400)."""
+
+
+@dataclass(frozen=True)
+class ServiceSettings:
+    served_model_names: tuple[str, ...] = ("infuser-runtime",)
+    tighten_schema: bool = False
+    session_ttl_s: float = 1800.0
+    max_sessions: int = 10_000
+    max_image_bytes: int = 8 * 2**20
+
+
+@dataclass
+class Session:
+    session_id: str
+    env: EnvInfo
+    instruction: str
+    actions: ActionSpace
+    options: ActOptions
+    history: list[HistoryEntry] = field(default_factory=list)
+    turns: list[ChatTurn] = field(default_factory=list)
+    calls: list[SessionCall] = field(default_factory=list)
+    created_at: float = field(default_factory=time.time)
+    last_used_at: float = field(default_factory=time.time)
+    lock: asyncio.Lock = field(default_factory=asyncio.Lock)
+
+
+@lru_cache(maxsize=256)
+def _builder(family: str, options: PromptOptions) -> EBPromptBuilder:
+    return EBPromptBuilder(family, options)
+
+
+@lru_cache(maxsize=32)
+def default_actions(env_id: str) -> ActionSpace:
+    """An env's action list, read from a reset of its simulator (fixed-list envs only)."""
+    env = make_env(env_id)
+    try:
+        _, info = env.reset(seed=0)
+        return ActionSpace.of(info["actions"])
+    finally:
+        env.close()
+
+
+_IMAGE_MAGIC = {
+    b"\x89PNG": "image/png",
+    b"\xff\xd8\xff": "image/jpeg",
+    b"GIF8": "image/gif",
+    b"RIFF": "image/webp",
+}
+
+
+def image_data_url(image: str | None, max_bytes: int) -> str | None:
+    """Validate an image given as a data URL or bare base64; return it as a data URL."""
+    if image is None:
+        return None
+    if image.startswith("data:"):
+        header, _, payload = image.partition(",")
+        if not header.startswith("data:image/") or ";base64" not in header:
+            raise ConfigError(
+                "observation.image: a data URL must be 'data:image/<type>;base64,...'"
+            )
+    else:
+        header, payload = "", image
+    if len(payload) * 3 // 4 > max_bytes:
+        raise PayloadTooLarge(f"observation.image is over the {max_bytes}-byte image limit")
+    try:
+        raw = base64.b64decode(payload, validate=True)
+    except (binascii.Error, ValueError) as exc:
+        raise ConfigError(f"observation.image is not valid base64: {exc}") from exc
+    if header:
+        return image
+    mime = next((m for magic, m in _IMAGE_MAGIC.items() if raw.startswith(magic)), None)
+    if mime is None:
+        raise ConfigError("observation.image: not a PNG, JPEG, GIF or WebP image")
+    return f"data:{mime};base64,{payload}"
+
+
+class PolicyService:
+    def __init__(self, policy: Policy, settings: ServiceSettings | None = None) -> None:
+        self.policy = policy
+        self.settings = settings or ServiceSettings()
+        self.sessions: dict[str, Session] = {}
+        self.metrics = ServerMetrics(lambda: float(len(self.sessions)))
+        self.started_at = time.time()
+        self._calls = itertools.count()
+
+    async def aclose(self) -> None:
+        await self.policy.aclose()
+
+    # -- resolution -------------------------------------------------------------------------------
+    def _episode(self, spec: ActRequest | SessionCreate) -> tuple[EnvInfo, ActionSpace]:
+        info = resolve_env(spec.env)
+        if spec.actions is not None:
+            return info, ActionSpace.of(spec.actions)
+        source = resolve_env(spec.action_space).env_id if spec.action_space else info.env_id
+        try:
+            return info, default_actions(source)
+        except AgentRuntimeError as exc:
+            raise ConfigError(
+                f"{source} has no default action list here; send 'actions' ({exc})"
+            ) from exc
+
+    @staticmethod
+    def _history(items: list[HistoryItem], actions: ActionSpace, where: str) -> list[HistoryEntry]:
+        out = []
+        for i, item in enumerate(items):
+            if item.action is not None:
+                action_id = actions.id_of(item.action)
+                if action_id is None:
+                    raise ConfigError(
+                        f"{where}[{i}].action: {item.action!r} is not in the action list"
+                    )
+            else:
+                action_id = int(item.action_id or 0)
+                if action_id not in actions:
+                    raise ConfigError(
+                        f"{where}[{i}].action_id: {action_id} is outside 0..{actions.max_id}"
+                    )
+            out.append(HistoryEntry(action_id, item.feedback))
+        return out
+
+    # -- decisions --------------------------------------------------------------------------------
+    async def _decide(
+        self,
+        info: EnvInfo,
+        instruction: str,
+        actions: ActionSpace,
+        options: ActOptions,
+        history: list[HistoryEntry],
+        observation: Observation,
+        turns: list[ChatTurn],
+        episode_key: str,
+        planner_step: int,
+    ) -> tuple[Decision, ActResponse]:
+        image = image_data_url(observation.image, self.settings.max_image_bytes)
+        language_only = options.language_only or image is None
+        prompt_options = PromptOptions(
+            variant=options.prompt,
+            n_shot=options.n_shot,
+            language_only=language_only,
+            chat_history=options.chat_history,
+            env_feedback=options.env_feedback,
+            image_position=options.image_position,
+        )
+        prompt = render(
+            _builder(info.prompt_family, prompt_options),
+            instruction,
+            actions,
+            history,
+            image,
+            turns,
+            observation.text,
+        )
+        schema = response_schema(
+            options.response_schema, actions, language_only, options.max_text_length
+        )
+        context = PolicyContext(
+            episode_key,
+            instruction,
+            actions,
+            tuple(history),
+            planner_step,
+            language_only,
+            None,
+            0,
+            image_url=image,
+            observation_text=observation.text,
+        )
+        settings = DecisionSettings(
+            options.name_policy, options.repair, options.temperature, options.max_tokens
+        )
+        decision = await decide(self.policy, prompt, schema, context, settings)
+        self._observe(decision)
+        return decision, self._response(decision, options)
+
+    def _observe(self, d: Decision) -> None:
+        m = self.metrics
+        m.model_seconds.inc(d.model_s)
+        m.runtime_seconds.inc(d.runtime_s)
+        usage = d.generation.usage
+        if usage is not None:
+            m.tokens.inc(usage.prompt_tokens, kind="prompt")
+            m.tokens.inc(usage.completion_tokens, kind="completion")
+            m.tokens.inc(usage.cached_tokens, kind="cached")
+        status = "ok" if d.parsed.ok else ("empty_plan" if d.parsed.empty else "invalid_output")
+        m.decisions.inc(status=status)
+        if d.parsed.error is not None and not d.parsed.empty:
+            m.parse_errors.inc(kind=d.parsed.error.kind)
+        for repair in d.parsed.diagnostics.repairs:
+            m.repairs.inc(repair=repair)
+
+    @staticmethod
+    def _response(d: Decision, options: ActOptions) -> ActResponse:
+        parsed = d.parsed
+        plan = parsed.plan
+        fields = plan.fields if plan else {}
+        usage = d.generation.usage
+        status: Literal["ok", "empty_plan", "invalid_output"] = (
+            "ok" if parsed.ok else ("empty_plan" if parsed.empty else "invalid_output")
+        )
+        return ActResponse(
+            plan=[
+                PlanStep(action_id=i, action_name=n)
+                for i, n in zip(plan.action_ids, plan.action_names, strict=True)
+            ]
+            if plan
+            else [],
+            visual_state_description=fields.get("visual_state_description"),
+            reasoning_and_reflection=fields.get("reasoning_and_reflection", ""),
+            language_plan=fields.get("language_plan", ""),
+            raw_text=d.generation.text,
+            diagnostics=Diagnostics(
+                status=status,
+                error=str(parsed.error) if parsed.error else None,
+                repairs=list(parsed.diagnostics.repairs),
+                errors=list(parsed.diagnostics.errors),
+                constrained=options.response_schema == "constrained",
+                prompt_sha256=d.prompt.sha256,
+            ),
+            usage=UsageOut(**usage.__dict__) if usage else None,
+            timings=TimingsOut(model_s=d.model_s, runtime_s=d.runtime_s),
+        )
+
+    async def act(self, req: ActRequest) -> ActResponse:
+        info, actions = self._episode(req)
+        history = self._history(req.history, actions, "history")
+        _, response = await self._decide(
+            info,
+            req.instruction,
+            actions,
+            req.options,
+            history,
+            req.observation,
+            [],
+            f"act-{next(self._calls)}",
+            len(history),
+        )
+        return response
+
+    # -- sessions ---------------------------------------------------------------------------------
+    def _expire(self) -> None:
+        cutoff = time.time() - self.settings.session_ttl_s
+        for key in [k for k, s in self.sessions.items() if s.last_used_at < cutoff]:
+            del self.sessions[key]
+
+    def create_session(self, req: SessionCreate) -> SessionCreated:
+        self._expire()
+        if len(self.sessions) >= self.settings.max_sessions:
+            raise BadRequest(
+                f"too many open sessions ({self.settings.max_sessions}); delete some first"
+            )
+        info, actions = self._episode(req)
+        session_id = secrets.token_urlsafe(12)
+        self.sessions[session_id] = Session(session_id, info, req.instruction, actions, req.options)
+        return SessionCreated(
+            session_id=session_id,
+            env=info.env_id,
+            actions=list(actions),
+            expires_in_s=self.settings.session_ttl_s,
+        )
+
+    def _session(self, session_id: str) -> Session:
+        self._expire()
+        session = self.sessions.get(session_id)
+        if session is None:
+            raise NotFound(f"no session {session_id!r} (it may have expired)")
+        session.last_used_at = time.time()
+        return session
+
+    async def session_act(self, session_id: str, req: SessionAct) -> ActResponse:
+        s = self._session(session_id)
+        async with s.lock:
+            history = s.history + self._history(req.executed, s.actions, "executed")
+            decision, response = await self._decide(
+                s.env,
+                s.instruction,
+                s.actions,
+                s.options,
+                history,
+                req.observation,
+                s.turns,
+                session_id,
+                len(s.calls),
+            )
+            s.history = history
+            if s.options.chat_history and decision.parsed.ok:
+                image = image_data_url(req.observation.image, self.settings.max_image_bytes)
+                s.turns.append(ChatTurn(decision.prompt.text, image, decision.generation.text))
+            s.calls.append(
+                SessionCall(
+                    prompt_sha256=decision.prompt.sha256,
+                    raw_text=decision.generation.text,
+                    status=response.diagnostics.status,
+                    plan=response.plan,
+                )
+            )
+            s.last_used_at = time.time()
+            return response
+
+    def get_session(self, session_id: str) -> SessionView:
+        s = self._session(session_id)
+        return SessionView(
+            session_id=s.session_id,
+            env=s.env.env_id,
+            instruction=s.instruction,
+            actions=list(s.actions),
+            options=s.options,
+            history=[HistoryItem(action_id=h.action_id, feedback=h.feedback) for h in s.history],
+            calls=s.calls,
+            created_at=s.created_at,
+            last_used_at=s.last_used_at,
+        )
+
+    def delete_session(self, session_id: str) -> None:
+        self._session(session_id)
+        del self.sessions[session_id]
+
+    # -- OpenAI-compatible ------------------------------------------------------------------------
+    def models(self) -> dict[str, Any]:
+        return {
+            "object": "list",
+            "data": [
+                {
+                    "id": name,
+                    "object": "model",
+                    "created": int(self.started_at),
+                    "owned_by": "infuser-runtime",
+                }
+                for name in self.settings.served_model_names
+            ],
+        }
+
+    async def chat_completion(self, body: dict[str, Any]) -> dict[str, Any]:
+        model = body.get("model")
+        if model not in self.settings.served_model_names:
+            served = ", ".join(self.settings.served_model_names)
+            raise NotFound(f"model {model!r} is not served here; served: {served}")
+        if body.get("stream"):
+            raise BadRequest("streaming is not supported; send stream=false")
+        messages = body["messages"]
+        schema, name = _requested_schema(body.get("response_format"))
+        actions = actions_from_prompt(_last_user_text(messages))
+        language_only = schema is not None and "visual_state_description" not in schema.get(
+            "properties", {}
+        )
+        if (
+            self.settings.tighten_schema
+            and schema is not None
+            and name == SCHEMA_NAME
+            and actions is not None
+        ):
+            schema = constrained_plan_schema(actions, language_only)
+        context = PolicyContext(
+            "chat",
+            "",
+            actions or ActionSpace(()),
+            (),
+            next(self._calls),
+            language_only,
+        )
+        if actions is None and self.policy.name == "random":
+            raise BadRequest(
+                "the random policy needs the harness's action list "
+                "('action id i: name') in the prompt"
+            )
+        start = time.perf_counter()
+        generation = await self.policy.generate(
+            GenerationRequest(
+                messages,
+                schema,
+                schema_name=name or SCHEMA_NAME,
+                temperature=float(body.get("temperature") or 0.0),
+                max_tokens=int(body.get("max_tokens") or body.get("max_completion_tokens") or 2048),
+                context=context,
+            )
+        )
+        self.metrics.model_seconds.inc(time.perf_counter() - start)
+        usage = generation.usage
+        return {
+            "id": f"chatcmpl-{uuid.uuid4().hex}",
+            "object": "chat.completion",
+            "created": int(time.time()),
+            "model": model,
+            "choices": [
+                {
+                    "index": 0,
+                    "finish_reason": "stop",
+                    "logprobs": None,
+                    "message": {"role": "assistant", "content": generation.text},
+                }
+            ],
+            "usage": {
+                "prompt_tokens": usage.prompt_tokens if usage else 0,
+                "completion_tokens": usage.completion_tokens if usage else 0,
+                "total_tokens": (usage.prompt_tokens + usage.completion_tokens) if usage else 0,
+            },
+        }
+
+
+def _last_user_text(messages: list[dict[str, Any]]) -> str:
+    for message in reversed(messages):
+        if message.get("role") != "user":
+            continue
+        content = message.get("content")
+        if isinstance(content, str):
+            return content
+        if isinstance(content, list):
+            return "\n".join(
+                p.get("text", "")
+                for p in content
+                if isinstance(p, dict) and p.get("type") == "text"
+            )
+    return ""
+
+
+def _requested_schema(response_format: Any) -> tuple[dict[str, Any] | None, str | None]:
+    if not isinstance(response_format, dict) or response_format.get("type") != "json_schema":
+        return None, None
+    spec = response_format.get("json_schema") or {}
+    schema = spec.get("schema")
+    return (schema if isinstance(schema, dict) else None), spec.get("name")

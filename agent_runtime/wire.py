@@ -1,0 +1,168 @@
+"""Request and response models of the policy server's own API (`/act`, `/sessions`).
+
+Light on purpose (pydantic only) so clients in other environments can import it. Our own
+request models forbid unknown fields; the OpenAI-compatible route accepts what OpenAI clients send.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class HistoryItem(_Strict):
+    """One executed action: by id or by exact name, with the env feedback it produced."""
+
+    action_id: int | None = Field(None, ge=0)
+    action: str | None = None
+    feedback: str = ""
+
+    @model_validator(mode="after")
+    def _one_of(self) -> HistoryItem:
+        if (self.action_id is None) == (self.action is None):
+            raise ValueError("give exactly one of 'action_id' and 'action'")
+        return self
+
+
+class Observation(_Strict):
+    image: str | None = Field(None, description="PNG/JPEG as base64 or a data URL")
+    text: str | None = None
+
+
+class ActOptions(_Strict):
+    prompt: Literal["eb", "infuser"] = "eb"
+    n_shot: int = Field(10, ge=0, le=100)
+    language_only: bool = False
+    chat_history: bool = False
+    env_feedback: bool = True
+    image_position: Literal["before", "after"] = "before"
+    response_schema: Literal["generic", "constrained", "none"] = "generic"
+    max_text_length: int | None = Field(None, ge=1)
+    name_policy: Literal["trust-id", "trust-name", "reject"] = "trust-id"
+    repair: bool = True
+    temperature: float = Field(0.0, ge=0.0, le=2.0)
+    max_tokens: int = Field(2048, ge=1, le=32768)
+
+
+class _EpisodeSpec(_Strict):
+    env: str = Field(description="an agent-run --env name (habitat, ...) or a registry id")
+    instruction: str = Field(min_length=1)
+    actions: list[str] | None = Field(
+        None, min_length=1, description="the action list, in id order"
+    )
+    action_space: str | None = Field(None, description="use this env's default action list")
+    options: ActOptions = Field(default_factory=ActOptions)
+
+
+class ActRequest(_EpisodeSpec):
+    """Stateless: everything needed for one decision."""
+
+    history: list[HistoryItem] = Field(default_factory=list)
+    observation: Observation = Field(default_factory=Observation)
+
+    @model_validator(mode="after")
+    def _no_chat_history(self) -> ActRequest:
+        if self.options.chat_history:
+            raise ValueError("chat_history needs the model's earlier replies: use /sessions")
+        return self
+
+
+class SessionCreate(_EpisodeSpec):
+    pass
+
+
+class SessionAct(_Strict):
+    executed: list[HistoryItem] = Field(
+        default_factory=list, description="actions executed since the last call, in order"
+    )
+    observation: Observation = Field(default_factory=Observation)
+
+
+class PlanStep(BaseModel):
+    action_id: int
+    action_name: str
+
+
+class Diagnostics(BaseModel):
+    status: Literal["ok", "empty_plan", "invalid_output"]
+    error: str | None = None
+    repairs: list[str] = Field(default_factory=list)
+    errors: list[str] = Field(default_factory=list)
+    constrained: bool = False
+    prompt_sha256: str
+
+
+class UsageOut(BaseModel):
+    prompt_tokens: int = 0
+    completion_tokens: int = 0
+    cached_tokens: int = 0
+
+
+class TimingsOut(BaseModel):
+    model_s: float
+    runtime_s: float
+
+
+class ActResponse(BaseModel):
+    plan: list[PlanStep]
+    visual_state_description: str | None = None
+    reasoning_and_reflection: str = ""
+    language_plan: str = ""
+    raw_text: str
+    diagnostics: Diagnostics
+    usage: UsageOut | None = None
+    timings: TimingsOut
+
+
+class SessionCreated(BaseModel):
+    session_id: str
+    env: str
+    actions: list[str]
+    expires_in_s: float
+
+
+class SessionCall(BaseModel):
+    prompt_sha256: str
+    raw_text: str
+    status: str
+    plan: list[PlanStep]
+
+
+class SessionView(BaseModel):
+    session_id: str
+    env: str
+    instruction: str
+    actions: list[str]
+    options: ActOptions
+    history: list[HistoryItem]
+    calls: list[SessionCall]
+    created_at: float
+    last_used_at: float
+
+
+class ErrorBody(BaseModel):
+    message: str
+    type: str
+    code: int
+
+
+class ErrorResponse(BaseModel):
+    error: ErrorBody
+    detail: Any = None
+
+
+class ChatCompletionBody(BaseModel):
+    """The OpenAI chat-completions request; unknown fields are accepted and ignored."""
+
+    model_config = ConfigDict(extra="allow")
+    model: str
+    messages: list[dict[str, Any]] = Field(min_length=1)
+    response_format: dict[str, Any] | None = None
+    temperature: float | None = Field(None, ge=0.0, le=2.0)
+    max_tokens: int | None = Field(None, ge=1)
+    stream: bool = False
