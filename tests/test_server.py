@@ -1,0 +1,424 @@
+from __future__ import annotations
+
+import asyncio
+import base64
+import hashlib
+import json
+
+import httpx
+import pytest
+from fastapi.testclient import TestClient
+
+from agent_runtime.errors import BackendError, BackendTimeout
+from agent_runtime.policies.base import GenerationRequest
+from agent_runtime.policies.random_policy import RandomPolicy
+from agent_runtime.prompting import EBPromptBuilder, HistoryEntry, PromptOptions
+from server import ServerSettings, create_app
+from tests.conftest import REPO
+from tests.fakes.live_server import serve
+
+INSTR = "Move the apple to the sofa"
+PNG = base64.b64encode(b"\x89PNG\r\n\x1a\n" + b"\0" * 64).decode()
+
+
+class Recording:
+    """Wraps a policy and keeps the requests it saw."""
+
+    def __init__(self, inner=None, delay: float = 0.0):
+        self.inner = inner or RandomPolicy()
+        self.name = "random"
+        self.delay = delay
+        self.requests: list[GenerationRequest] = []
+
+    async def generate(self, request):
+        self.requests.append(request)
+        if self.delay:
+            await asyncio.sleep(self.delay)
+        return await self.inner.generate(request)
+
+    async def aclose(self):
+        return None
+
+
+class Failing:
+    name = "failing"
+
+    def __init__(self, exc: Exception):
+        self.exc = exc
+
+    async def generate(self, request):
+        raise self.exc
+
+    async def aclose(self):
+        return None
+
+
+def client(policy=None, **settings) -> TestClient:
+    settings.setdefault("access_log", False)
+    return TestClient(create_app(ServerSettings(**settings), policy=policy or Recording()))
+
+
+def sha(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def test_act_renders_the_agent_prompt_and_returns_a_valid_plan(habitat_actions):
+    history = [{"action_id": 12, "feedback": "Last action executed successfully."}]
+    with client() as c:
+        r = c.post("/act", json={"env": "habitat", "instruction": INSTR, "history": history})
+        assert r.status_code == 200, r.text
+        body = r.json()
+        expected = EBPromptBuilder(options=PromptOptions(language_only=True)).render_text(
+            INSTR, habitat_actions, [HistoryEntry(12, "Last action executed successfully.")]
+        )
+        assert body["diagnostics"]["prompt_sha256"] == sha(expected)
+        assert body["plan"] and all(
+            habitat_actions[p["action_id"]] == p["action_name"] for p in body["plan"]
+        )
+        assert (
+            json.loads(body["raw_text"])["executable_plan"][0]["action_id"]
+            == body["plan"][0]["action_id"]
+        )
+        by_name = c.post(
+            "/act",
+            json={
+                "env": "EB-Habitat-v0",
+                "instruction": INSTR,
+                "history": [
+                    {
+                        "action": "navigate to the sofa",
+                        "feedback": "Last action executed successfully.",
+                    }
+                ],
+            },
+        )
+        assert by_name.json()["diagnostics"]["prompt_sha256"] == sha(expected)
+
+
+def test_act_with_an_image_uses_the_vision_prompt(habitat_actions):
+    policy = Recording()
+    with client(policy) as c:
+        r = c.post(
+            "/act",
+            json={
+                "env": "habitat",
+                "instruction": INSTR,
+                "observation": {"image": PNG},
+                "options": {"prompt": "infuser", "n_shot": 3, "response_schema": "constrained"},
+            },
+        )
+        assert r.status_code == 200, r.text
+        vision = EBPromptBuilder(options=PromptOptions(variant="infuser", n_shot=3)).render_text(
+            INSTR, habitat_actions
+        )
+        assert r.json()["diagnostics"]["prompt_sha256"] == sha(vision)
+        assert r.json()["diagnostics"]["constrained"] is True
+    content = policy.requests[0].messages[0]["content"]
+    assert content[0] == {"type": "image_url", "image_url": {"url": "data:image/png;base64," + PNG}}
+    assert "anyOf" in policy.requests[0].response_schema["properties"]["executable_plan"]["items"]
+
+
+def test_sessions_round_trip(habitat_actions):
+    with client() as c:
+        created = c.post("/sessions", json={"env": "habitat", "instruction": INSTR})
+        assert created.status_code == 201
+        sid = created.json()["session_id"]
+        assert created.json()["actions"] == list(habitat_actions)
+        first = c.post(f"/sessions/{sid}/act", json={})
+        assert first.json()["diagnostics"]["prompt_sha256"] == sha(
+            EBPromptBuilder(options=PromptOptions(language_only=True)).render_text(
+                INSTR, habitat_actions
+            )
+        )
+        executed = [
+            {"action_id": 12, "feedback": "Last action executed successfully."},
+            {"action_id": 33, "feedback": "Last action is invalid."},
+        ]
+        second = c.post(f"/sessions/{sid}/act", json={"executed": executed})
+        expected = EBPromptBuilder(options=PromptOptions(language_only=True)).render_text(
+            INSTR,
+            habitat_actions,
+            [HistoryEntry(12, executed[0]["feedback"]), HistoryEntry(33, executed[1]["feedback"])],
+        )
+        assert second.json()["diagnostics"]["prompt_sha256"] == sha(expected)
+        view = c.get(f"/sessions/{sid}").json()
+        assert [h["action_id"] for h in view["history"]] == [12, 33] and len(view["calls"]) == 2
+        assert c.delete(f"/sessions/{sid}").status_code == 204
+        assert c.get(f"/sessions/{sid}").status_code == 404
+        assert c.post(f"/sessions/{sid}/act", json={}).status_code == 404
+
+
+def test_chat_history_session_replays_the_conversation():
+    policy = Recording()
+    with client(policy) as c:
+        sid = c.post(
+            "/sessions",
+            json={"env": "habitat", "instruction": INSTR, "options": {"chat_history": True}},
+        ).json()["session_id"]
+        c.post(f"/sessions/{sid}/act", json={})
+        c.post(f"/sessions/{sid}/act", json={"executed": [{"action_id": 12, "feedback": "ok"}]})
+    roles = [m["role"] for m in policy.requests[1].messages]
+    assert roles == ["user", "assistant", "user"]
+    assert (
+        policy.requests[1].messages[2]["content"][0]["text"].startswith("The human instruction is:")
+    )
+    with client(policy) as c:
+        r = c.post(
+            "/act", json={"env": "habitat", "instruction": INSTR, "options": {"chat_history": True}}
+        )
+        assert r.status_code == 422 and "sessions" in r.text
+
+
+def test_idle_sessions_expire():
+    with client(session_ttl_s=0.0) as c:
+        sid = c.post("/sessions", json={"env": "habitat", "instruction": INSTR}).json()[
+            "session_id"
+        ]
+        assert c.get(f"/sessions/{sid}").status_code == 404
+
+
+def test_auth():
+    with client(api_key="s3cret") as c:
+        body = {"env": "habitat", "instruction": INSTR}
+        r = c.post("/act", json=body)
+        assert r.status_code == 401 and r.headers["www-authenticate"] == "Bearer"
+        assert (
+            c.post("/act", json=body, headers={"Authorization": "Bearer nope"}).status_code == 401
+        )
+        assert (
+            c.post("/act", json=body, headers={"Authorization": "Bearer s3cret"}).status_code == 200
+        )
+        assert c.get("/v1/models").status_code == 401
+        assert c.get("/health").status_code == 200
+
+
+def test_body_and_image_limits():
+    with client(max_body_bytes=2000, max_image_bytes=100) as c:
+        big = {"env": "habitat", "instruction": "x" * 5000}
+        r = c.post("/act", json=big)
+        assert r.status_code == 413 and "limit" in r.json()["error"]["message"]
+
+        def chunks():
+            yield json.dumps(big).encode()
+
+        assert (
+            c.post(
+                "/act", content=chunks(), headers={"content-type": "application/json"}
+            ).status_code
+            == 413
+        )
+        image = base64.b64encode(b"\x89PNG" + b"\0" * 400).decode()
+        r = c.post(
+            "/act", json={"env": "habitat", "instruction": INSTR, "observation": {"image": image}}
+        )
+        assert r.status_code == 413
+
+
+def test_validation_errors_name_the_field():
+    with client() as c:
+        r = c.post(
+            "/act",
+            json={
+                "env": "habitat",
+                "instruction": INSTR,
+                "history": [{"feedback": "x"}],
+                "bogus": 1,
+            },
+        )
+        assert r.status_code == 422
+        locs = [tuple(d["loc"]) for d in r.json()["detail"]]
+        assert ("body", "bogus") in locs and any(loc[:3] == ("body", "history", 0) for loc in locs)
+        assert (
+            c.post(
+                "/act", content=b"{not json", headers={"content-type": "application/json"}
+            ).status_code
+            == 422
+        )
+        r = c.post(
+            "/act", json={"env": "habitat", "instruction": INSTR, "observation": {"image": "%%%"}}
+        )
+        assert r.status_code == 422 and "base64" in r.json()["error"]["message"]
+        r = c.post("/act", json={"env": "nowhere", "instruction": INSTR})
+        assert r.status_code == 422 and "Registered" in r.json()["error"]["message"]
+
+
+def test_concurrency_limit_answers_429():
+    policy = Recording(delay=0.3)
+    app = create_app(ServerSettings(access_log=False, max_concurrency=1), policy=policy)
+
+    async def go():
+        async with app.router.lifespan_context(app):
+            async with httpx.AsyncClient(
+                transport=httpx.ASGITransport(app=app), base_url="http://t"
+            ) as c:
+                body = {"env": "habitat", "instruction": INSTR}
+                return await asyncio.gather(c.post("/act", json=body), c.post("/act", json=body))
+
+    statuses = sorted(r.status_code for r in asyncio.run(go()))
+    assert statuses == [200, 429]
+    limited = next(r for r in asyncio.run(go()) if r.status_code == 429)
+    assert limited.headers["retry-after"] == "1"
+
+
+@pytest.mark.parametrize(
+    ("exc", "status"), [(BackendError("upstream 500"), 502), (BackendTimeout("too slow"), 504)]
+)
+def test_backend_failures_map_to_gateway_errors(exc, status):
+    with client(Failing(exc)) as c:
+        r = c.post("/act", json={"env": "habitat", "instruction": INSTR})
+        assert r.status_code == status and str(exc) in r.json()["error"]["message"]
+        assert "Traceback" not in r.text
+
+
+def test_unexpected_errors_are_500_without_a_trace():
+    app = create_app(ServerSettings(access_log=False), policy=Failing(RuntimeError("boom")))
+    with TestClient(app, raise_server_exceptions=False) as c:
+        r = c.post("/act", json={"env": "habitat", "instruction": INSTR})
+        assert r.status_code == 500 and "Traceback" not in r.text and "boom" not in r.text
+
+
+def test_metrics_are_prometheus_text():
+    from prometheus_client.parser import text_string_to_metric_families
+
+    with client() as c:
+        c.post("/act", json={"env": "habitat", "instruction": INSTR})
+        c.post("/act", json={"env": "habitat"})
+        text = c.get("/metrics").text
+    families = {f.name: f for f in text_string_to_metric_families(text)}
+    requests = families["agent_runtime_http_requests"]
+    statuses = {(s.labels["route"], s.labels["status"]) for s in requests.samples}
+    assert ("/act", "200") in statuses and ("/act", "422") in statuses
+    assert "agent_runtime_http_request_duration_seconds" in families
+    assert "agent_runtime_active_sessions" in families and "agent_runtime_decisions" in families
+
+
+def test_openai_route_models_aliases_and_errors(habitat_actions):
+    prompt = EBPromptBuilder().render_text(INSTR, habitat_actions)
+    with client(served_model_names=("infuser-7b", "Qwen2-VL-7B-Instruct-infuser")) as c:
+        models = [m["id"] for m in c.get("/v1/models").json()["data"]]
+        assert models == ["infuser-7b", "Qwen2-VL-7B-Instruct-infuser"]
+        msg = [{"role": "user", "content": [{"type": "text", "text": prompt}]}]
+        assert (
+            c.post("/v1/chat/completions", json={"model": "gpt-4", "messages": msg}).status_code
+            == 404
+        )
+        assert (
+            c.post(
+                "/v1/chat/completions",
+                json={"model": "infuser-7b", "messages": msg, "stream": True},
+            ).status_code
+            == 400
+        )
+        nolist = [{"role": "user", "content": "hello"}]
+        assert (
+            c.post(
+                "/v1/chat/completions", json={"model": "infuser-7b", "messages": nolist}
+            ).status_code
+            == 400
+        )
+
+
+def test_tighten_schema_swaps_in_the_constrained_schema(habitat_actions):
+    from agent_runtime.schemas import embodied_planning_schema, response_format
+
+    policy = Recording()
+    prompt = EBPromptBuilder().render_text(INSTR, habitat_actions)
+    body = {
+        "model": "m",
+        "messages": [{"role": "user", "content": [{"type": "text", "text": prompt}]}],
+        "response_format": response_format(embodied_planning_schema()),
+    }
+    with client(policy, served_model_names=("m",), tighten_schema=True) as c:
+        assert c.post("/v1/chat/completions", json=body).status_code == 200
+    with client(policy, served_model_names=("m",)) as c:
+        assert c.post("/v1/chat/completions", json=body).status_code == 200
+    tight, loose = policy.requests[0].response_schema, policy.requests[1].response_schema
+    assert len(tight["properties"]["executable_plan"]["items"]["anyOf"]) == 70
+    assert loose == embodied_planning_schema()
+
+
+def test_openai_client_against_a_real_uvicorn(habitat_actions):
+    import openai
+
+    from agent_runtime.parsing import parse_plan
+    from agent_runtime.schemas import embodied_planning_schema
+
+    app = create_app(
+        ServerSettings(access_log=False, served_model_names=("Qwen2-VL-7B-Instruct",), api_key="k"),
+        policy=RandomPolicy(),
+    )
+    prompt = EBPromptBuilder().render_text(INSTR, habitat_actions)
+    with serve(app) as url:
+        oai = openai.OpenAI(base_url=url + "/v1", api_key="k", max_retries=0)
+        reply = oai.chat.completions.create(
+            model="Qwen2-VL-7B-Instruct",
+            messages=[
+                {
+                    "role": "user",
+                    "content": [
+                        {
+                            "type": "image_url",
+                            "image_url": {"url": "data:image/jpeg;base64," + PNG},
+                        },
+                        {"type": "text", "text": prompt},
+                    ],
+                }
+            ],
+            response_format={
+                "type": "json_schema",
+                "json_schema": {"name": "embodied_planning", "schema": embodied_planning_schema()},
+            },
+            temperature=0,
+            max_tokens=2048,
+        )
+        parsed = parse_plan(reply.choices[0].message.content, habitat_actions)
+        assert parsed.ok and reply.model == "Qwen2-VL-7B-Instruct"
+        assert [m.id for m in oai.models.list().data] == ["Qwen2-VL-7B-Instruct"]
+        with pytest.raises(openai.AuthenticationError):
+            openai.OpenAI(base_url=url + "/v1", api_key="wrong", max_retries=0).models.list()
+
+
+def test_agent_run_through_a_remote_server(tmp_path):
+    from agent_runtime.cli import run_main
+    from tests.conftest import read_jsonl
+
+    app = create_app(ServerSettings(access_log=False, api_key="k"), policy=RandomPolicy())
+    out = tmp_path / "remote"
+    with serve(app) as url:
+        code = run_main(
+            [
+                "--episodes",
+                "3",
+                "--split",
+                "base",
+                "--policy",
+                url,
+                "--api-key",
+                "k",
+                "--out",
+                str(out),
+                "--no-progress",
+                "--no-report",
+            ]
+        )
+        sessions_left = httpx.get(url + "/health").json()["sessions"]
+    assert code == 0 and sessions_left == 0
+    episodes = read_jsonl(out / "episodes.jsonl")
+    assert len(episodes) == 3 and all(e["planner_steps"] >= 1 for e in episodes)
+    steps = read_jsonl(out / "steps.jsonl")
+    assert any(s["env_step"] is not None for s in steps)
+
+
+def test_openapi_schema_is_checked_in():
+    app = create_app(ServerSettings())
+    committed = json.loads((REPO / "docs" / "openapi.json").read_text())
+    assert committed == json.loads(json.dumps(app.openapi())), (
+        "run: python server.py --openapi > docs/openapi.json"
+    )
+
+
+def test_serve_cli_rejects_the_expert_policy(capsys):
+    from server import main
+
+    assert main(["--policy", "expert"]) == 2
+    assert "cannot be served" in capsys.readouterr().err
