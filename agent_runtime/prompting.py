@@ -26,6 +26,13 @@ PROMPT_FAMILIES: dict[str, dict[str, str]] = {
         "infuser": "eb_habitat/infuser_system_prompt.txt",
         "examples": "eb_habitat/habitat_examples.json",
     },
+    "eb_alfred": {
+        "eb": "eb_alfred/system_prompt.txt",
+        "infuser": "eb_alfred/infuser_system_prompt.txt",
+        "examples": "eb_alfred/alfred_examples.json",
+        # EB-ALFRED's long_horizon split uses its own examples (EV/eb_alfred_evaluator.py).
+        "examples:long_horizon": "eb_alfred/alfred_long_horizon_examples.json",
+    },
 }
 
 
@@ -85,6 +92,7 @@ class EBPromptBuilder:
 
     family: str = "eb_habitat"
     options: PromptOptions = field(default_factory=PromptOptions)
+    split: str | None = None  # some families use per-split in-context examples
 
     def __post_init__(self) -> None:
         if self.family not in PROMPT_FAMILIES:
@@ -93,7 +101,8 @@ class EBPromptBuilder:
             )
         files = PROMPT_FAMILIES[self.family]
         self._system = read_text("prompts", files[self.options.variant])
-        self._examples: list[str] = list(read_json("prompts", files["examples"]))
+        examples = files.get(f"examples:{self.split}", files["examples"])
+        self._examples: list[str] = list(read_json("prompts", examples))
         strings: dict[str, Any] = dict(read_json("prompts", "eb/assembly.json"))
         if self.options.variant == "infuser":
             strings.update(read_json("prompts", "eb/infuser_overrides.json"))

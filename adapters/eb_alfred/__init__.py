@@ -1,0 +1,1 @@
+"""Symbolic EB-ALFRED built from the real ALFRED episodes, and the real-simulator wrapper."""
