@@ -10,6 +10,8 @@ import gymnasium
 _ENVS = {
     "EB-Habitat-v0": "adapters.eb_habitat.env:HabitatEnv",
     "EB-Habitat-Real-v0": "adapters.eb_habitat.real:RealHabitatEnv",
+    "EB-Alfred-v0": "adapters.eb_alfred.env:AlfredEnv",
+    "EB-Alfred-Real-v0": "adapters.eb_alfred.real:RealAlfredEnv",
 }
 
 for _env_id, _entry in _ENVS.items():

@@ -34,13 +34,29 @@ class EnvInfo:
     episodes_per_split: int
 
 
+ALFRED_SPLITS = (
+    "base",
+    "common_sense",
+    "complex_instruction",
+    "spatial",
+    "visual_appearance",
+    "long_horizon",
+)
+
 ENVS: dict[str, EnvInfo] = {
     "EB-Habitat-v0": EnvInfo("EB-Habitat-v0", "adapters", "eb_habitat", HABITAT_SPLITS, 50),
     "EB-Habitat-Real-v0": EnvInfo(
         "EB-Habitat-Real-v0", "adapters", "eb_habitat", HABITAT_SPLITS, 50
     ),
 }
-ALIASES: dict[str, str] = {"habitat": "EB-Habitat-v0", "habitat-real": "EB-Habitat-Real-v0"}
+ENVS["EB-Alfred-v0"] = EnvInfo("EB-Alfred-v0", "adapters", "eb_alfred", ALFRED_SPLITS, 50)
+ENVS["EB-Alfred-Real-v0"] = EnvInfo("EB-Alfred-Real-v0", "adapters", "eb_alfred", ALFRED_SPLITS, 50)
+ALIASES: dict[str, str] = {
+    "habitat": "EB-Habitat-v0",
+    "habitat-real": "EB-Habitat-Real-v0",
+    "alfred": "EB-Alfred-v0",
+    "alfred-real": "EB-Alfred-Real-v0",
+}
 
 
 def known_names() -> list[str]:

@@ -117,7 +117,8 @@ class EpisodeRunner:
         self.obs: Any = obs
         self.language_only = self.config.prompt.language_only or self._image() is None
         options = dataclasses.replace(self.config.prompt, language_only=self.language_only)
-        self.builder = EBPromptBuilder(self.config.prompt_family, options)
+        split = str(info.get("split", episode_id.partition("/")[0]))
+        self.builder = EBPromptBuilder(self.config.prompt_family, options, split)
         self.schema = response_schema(
             self.config.schema, self.actions, self.language_only, self.config.max_text_length
         )
@@ -138,7 +139,6 @@ class EpisodeRunner:
                 await end(episode_id)
             except AgentRuntimeError:
                 pass  # releasing a remote session is best effort
-        split = str(info.get("split", episode_id.partition("/")[0]))
         record = _episode_record(
             ep, split, self.instruction, self.env_name, self.policy.name, started
         )

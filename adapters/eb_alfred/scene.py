@@ -7,8 +7,8 @@ Inferences (see adapters/eb_alfred/README.md):
   every objectId the expert plan names, and one stand-in per remaining type of the scene's
   object list (no position);
 * a movable object's parent is the receptacle the expert plan picks it from when known, else
-  the nearest receptacle that accepts its type (vertical distance counts double) and is not of
-  the type the plan later puts it in, else none;
+  the likeliest receptacle that accepts its type by position (`_placement_cost`) and is not of
+  the type the plan later puts it in, else a position-less surface of the scene, else none;
 * THOR's metadata order is replaced by sorted objectIds.
 """
 
@@ -149,17 +149,50 @@ def build_scene(data: AlfredData, trial_id: str) -> Scene:
     return scene
 
 
+def _placement_cost(o: Obj, r: Obj, visible_first: bool) -> float:
+    """How plausibly `o` starts on or in `r` (inf when it cannot); lower is likelier.
+
+    Receptacle ids carry a reference point that is the floor for tables and fridges and the
+    centre for cabinets and countertops, so objects above the point are cheap, below it dear.
+    Closed boxes must be close; an object the plan slices before opening anything is in none.
+    """
+    if o.pos is None or r.pos is None:
+        return math.inf
+    xz = math.hypot(o.pos[0] - r.pos[0], o.pos[2] - r.pos[2])
+    dy = o.pos[1] - r.pos[1]
+    if r.openable and not r.pickupable:
+        if visible_first:
+            return math.inf
+        if r.type == "Fridge":
+            if xz > 0.7 or not 0.0 <= dy <= 2.0:
+                return math.inf
+        elif distance(o.pos, r.pos) > 0.6:
+            return math.inf
+    if r.pickupable and (o.receptacle or distance(o.pos, r.pos) > 0.35):
+        return math.inf  # small things sit in bowls and mugs only when right next to them
+    return xz + (0.5 * dy if dy >= 0 else 3.0 * -dy)
+
+
 def _assign_parents(data: AlfredData, trial: dict, objs: dict[str, Obj]) -> None:
     known: dict[str, str] = {}
     # ALFRED tasks never start solved: an object the plan puts somewhere did not start there.
     not_in: dict[str, set[str]] = {}
+    # An object the plan slices (or toggles) before any open is in plain view.
+    visible_first: set[str] = set()
+    opened = False
     for step in trial["high_pddl"]:
         if step["action"] == "PutObject" and "receptacleObjectId" in step:
             kind = parse_id(step["receptacleObjectId"])[0]
             not_in.setdefault(step.get("objectId", ""), set()).add(kind)
+        if step["action"] == "OpenObject":
+            opened = True
+        if step["action"] in ("SliceObject", "ToggleObject") and not opened and "objectId" in step:
+            visible_first.add(step["objectId"])
     for step in trial["high_pddl"]:
-        if step["action"] != "PickupObject" or "coordinateReceptacleObjectId" not in step:
+        if step["action"] not in ("PickupObject", "SliceObject") or "coordinateReceptacleObjectId" not in step:
             continue
+        if step.get("objectId") in known:
+            continue  # the first mention is where the object starts
         kind, box = step["coordinateReceptacleObjectId"]
         centre = ((box[0] + box[1]) / 2, (box[4] + box[5]) / 2, (box[2] + box[3]) / 2)
         options = [o for o in objs.values() if o.type == kind and o.receptacle]
@@ -173,19 +206,34 @@ def _assign_parents(data: AlfredData, trial: dict, objs: dict[str, Obj]) -> None
         if o.oid in known:
             o.parent = known[o.oid]
             continue
-        best, best_d = None, math.inf
+        best, best_cost = None, math.inf
         for r in receptacles:
             if r.oid == o.oid or o.type not in data.accepts.get(r.type, ()):
                 continue
             if r.type in not_in.get(o.oid, ()):
                 continue
-            d = distance(o.pos, r.pos)
-            if r.pickupable and (d > 0.35 or o.receptacle):
-                continue  # small things sit in bowls and mugs only when right next to them
-            if d < best_d:
-                best, best_d = r, d
-        if best is not None and best_d <= 2.5:
+            cost = _placement_cost(o, r, o.oid in visible_first)
+            if cost < best_cost:
+                best, best_cost = r, cost
+        surface = _stand_in_surface(data, o, objs, not_in.get(o.oid, set()))
+        if surface is not None and (best is None or best_cost > 1.0):
+            best, best_cost = surface, 0.0
+        if best is not None and best_cost <= 2.5:
             o.parent = best.oid
+
+
+SURFACES = ("CounterTop", "DiningTable", "SideTable", "Desk", "CoffeeTable", "Shelf", "Dresser")
+
+
+def _stand_in_surface(data: AlfredData, o: Obj, objs: dict[str, Obj], excluded: set[str]) -> Obj | None:
+    """A position-less surface of the scene (a stand-in from the type list) that takes `o`."""
+    for kind in SURFACES:
+        if kind in excluded or o.type not in data.accepts.get(kind, ()):
+            continue
+        stand_in = objs.get(f"{kind}|synthetic")
+        if stand_in is not None:
+            return stand_in
+    return None
 
 
 def _names_and_extras(data: AlfredData, scene: Scene) -> None:

@@ -27,8 +27,9 @@ KNIVES = {"Knife", "ButterKnife"}
 class AlfredOptions:
     # The harness never resets put_count_dict; True resets it at every episode.
     reset_put_count: bool = False
-    # VAL_RECEPTACLE_OBJECTS decides what a receptacle accepts; False accepts anything.
-    check_receptacle_types: bool = True
+    # THOR's PutObject(forceAction=True) takes any object, and the ALFRED expert plans put
+    # knives in fridges and bins; True restricts receptacles to VAL_RECEPTACLE_OBJECTS.
+    check_receptacle_types: bool = False
 
 
 @dataclass
@@ -122,20 +123,23 @@ class AlfredSim:
             score += 10000
         if o.is_slice and self.s.sliced:
             score -= 100
+        if o.parent is not None and o.parent == self.s.agent:
+            score -= 0.5  # what lies in or on the receptacle in front of the robot comes first
         return score
 
     def _resolve(self, name: str, pool: list[Obj], for_find: bool = False) -> Obj | None:
-        exact = [o for o in pool if o.oid == name]
-        if exact:
-            return exact[0]
+        if "|" in name:  # an objectId; a sliced object is found through its slices
+            exact = [o for o in pool if o.oid == name or o.oid.startswith(name + "|")]
+            if exact:
+                return min(exact, key=lambda o: (self._score(o, for_find), o.oid))
         found = [o for o in pool if matches(o, name)]
         return min(found, key=lambda o: (self._score(o, for_find), o.oid)) if found else None
 
     def _target(self, name: str) -> str:
         """EBAlfEnv.step: an instance name (a name_to_id key) becomes its objectId."""
         oid = self.s.scene.name_to_id.get(name)
-        if oid is not None and oid in self.s.objs:
-            return oid
+        if oid is not None and (oid in self.s.objs or any(k.startswith(oid + "|") for k in self.s.objs)):
+            return oid  # after slicing, the instance name leads to its slices
         return name
 
     def label(self, oid: str) -> str:
