@@ -321,7 +321,16 @@ def prompt_parser() -> argparse.ArgumentParser:
         default=None,
         help='JSON file: [{"action_id": int, "feedback": str}, ...] in executed order',
     )
-    ap.add_argument("--episode-id", default=None, help="take the action list from this episode")
+    ap.add_argument(
+        "--episode-id", default=None, help="take the action list (and split) from this episode"
+    )
+    ap.add_argument(
+        "--actions",
+        choices=("episode", "global"),
+        default="episode",
+        help="the episode's full action list, or only the env's global actions "
+        "(EB-ALFRED's 162, as the reference test vectors use)",
+    )
     ap.add_argument(
         "--messages", action="store_true", help="print the OpenAI messages as JSON instead"
     )
@@ -362,9 +371,13 @@ def prompt_main(argv: list[str] | None = None) -> int:
         options = {"episode_id": args.episode_id or f"{info.splits[0]}/0"}
         _, reset_info = env.reset(seed=0, options=options)
         env.close()
-        actions = ActionSpace.of(reset_info["actions"])
+        names = reset_info["actions"]
+        if args.actions == "global":
+            names = reset_info.get("global_actions", names)
+        actions = ActionSpace.of(names)
         history = _load_history(args.history, actions)
-        builder = EBPromptBuilder(info.prompt_family, _prompt_options(args))
+        split = options["episode_id"].partition("/")[0]
+        builder = EBPromptBuilder(info.prompt_family, _prompt_options(args), split)
         if args.messages:
             messages, _ = builder.messages(args.instruction, actions, history)
             sys.stdout.write(json.dumps(messages, indent=1, ensure_ascii=False) + "\n")

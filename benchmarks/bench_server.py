@@ -56,10 +56,23 @@ def start(port: int, access_log: bool) -> subprocess.Popen[bytes]:
 def with_wrk(url: str, seconds: int, connections: int) -> str:
     script = Path(tempfile.mkdtemp()) / "post.lua"
     body = json.dumps(BODY).replace("\\", "\\\\").replace('"', '\\"')
-    script.write_text(f'wrk.method = "POST"\nwrk.body = "{body}"\nwrk.headers["Content-Type"] = "application/json"\n')
+    script.write_text(
+        f'wrk.method = "POST"\nwrk.body = "{body}"\nwrk.headers["Content-Type"] = "application/json"\n'
+    )
     out = subprocess.run(
-        ["wrk", "-t2", f"-c{connections}", f"-d{seconds}s", "-s", str(script), "--latency", url + "/act"],
-        capture_output=True, text=True, check=True,
+        [
+            "wrk",
+            "-t2",
+            f"-c{connections}",
+            f"-d{seconds}s",
+            "-s",
+            str(script),
+            "--latency",
+            url + "/act",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
     ).stdout
     return out
 
@@ -87,7 +100,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=int, default=10)
     ap.add_argument("--connections", type=int, default=32)
-    ap.add_argument("--access-log", action="store_true", help="keep the JSON access log on (to /dev/null)")
+    ap.add_argument(
+        "--access-log", action="store_true", help="keep the JSON access log on (to /dev/null)"
+    )
     args = ap.parse_args()
     port = free_port()
     proc = start(port, args.access_log)

@@ -20,7 +20,14 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "adapters" / "eb_alfred" / "data" / "alfred.json"
-SPLITS = ("base", "common_sense", "complex_instruction", "spatial", "visual_appearance", "long_horizon")
+SPLITS = (
+    "base",
+    "common_sense",
+    "complex_instruction",
+    "spatial",
+    "visual_appearance",
+    "long_horizon",
+)
 
 # EmbodiedBench ALF/utils.py: alfred_objs, alfred_pick_obj, alfred_open_obj, alfred_toggle_obj,
 # alfred_slice_obj, in the harness's order (ENV_REFERENCE §2.1). These lists define action ids.
@@ -45,8 +52,13 @@ ALFRED_OPEN = ["Safe", "Laptop", "Fridge", "Box", "Microwave", "Cabinet", "Drawe
 ALFRED_TOGGLE = ["Microwave", "DeskLamp", "FloorLamp", "Faucet"]
 ALFRED_SLICE = ["Potato", "Lettuce", "Tomato", "Apple", "Bread"]
 CONSTANT_KEYS = (
-    "VAL_RECEPTACLE_OBJECTS", "VAL_ACTION_OBJECTS", "OPENABLE_CLASS_LIST", "MOVABLE_RECEPTACLES",
-    "RECEPTACLES", "VISIBILITY_DISTANCE", "OBJECTS_LOWER_TO_UPPER",
+    "VAL_RECEPTACLE_OBJECTS",
+    "VAL_ACTION_OBJECTS",
+    "OPENABLE_CLASS_LIST",
+    "MOVABLE_RECEPTACLES",
+    "RECEPTACLES",
+    "VISIBILITY_DISTANCE",
+    "OBJECTS_LOWER_TO_UPPER",
 )
 _ID = re.compile(r"^[A-Za-z]+\|[^|]+\|[^|]+\|[^|]+(\|[A-Za-z]+)?$")
 
@@ -99,8 +111,12 @@ def _trial(record: dict[str, Any]) -> dict[str, Any]:
         "pddl_params": record["pddl_params"],
         "floor_plan": scene["floor_plan"],
         "objects": [
-            [p["objectName"].split("_")[0], round(p["position"]["x"], 4), round(p["position"]["y"], 4),
-             round(p["position"]["z"], 4)]
+            [
+                p["objectName"].split("_")[0],
+                round(p["position"]["x"], 4),
+                round(p["position"]["y"], 4),
+                round(p["position"]["z"], 4),
+            ]
             for p in scene["object_poses"]
         ],
         "toggles": {t["objectType"]: t["isOn"] for t in scene["object_toggles"]},
@@ -112,7 +128,11 @@ def _trial(record: dict[str, Any]) -> dict[str, Any]:
 
 def build(shared: Path) -> dict[str, Any]:
     base = shared / "eb_alfred"
-    records = [json.loads(line) for line in (base / "trajectories.jsonl").read_text().splitlines() if line.strip()]
+    records = [
+        json.loads(line)
+        for line in (base / "trajectories.jsonl").read_text().splitlines()
+        if line.strip()
+    ]
     trials = {}
     for r in records:
         trials.setdefault(r["task_id"], _trial(r))
@@ -120,15 +140,21 @@ def build(shared: Path) -> dict[str, Any]:
     for name in SPLITS:
         rows = json.loads((base / "splits" / f"{name}.json").read_text())
         splits[name] = [
-            {"trial": r["task id"], "repeat_idx": r["repeat_idx"], "instruction": r["task description"],
-             "task": r["full_scene_name"]}
+            {
+                "trial": r["task id"],
+                "repeat_idx": r["repeat_idx"],
+                "instruction": r["task description"],
+                "task": r["full_scene_name"],
+            }
             for r in rows
         ]
     plans = sorted({t["floor_plan"] for t in trials.values()})
     layouts = {
         fp: {
             "types": sorted(set(json.loads((base / "layouts" / f"{fp}-objects.json").read_text()))),
-            "receptacles": sorted(json.loads((base / "layouts" / f"{fp}-openable.json").read_text())),
+            "receptacles": sorted(
+                json.loads((base / "layouts" / f"{fp}-openable.json").read_text())
+            ),
         }
         for fp in plans
     }

@@ -36,7 +36,9 @@ def env_feedback(message: str, sim: AlfredSim) -> str:
         obj = message.split(" is not visible")[0]
         recep_id = message.split("because it is in ")[1].split(". Note")[0]
         recep = sim.s.scene.id_to_name.get(recep_id, recep_id.split("|")[0])
-        message = f"{obj} is not visible because it is in {recep}. Go there to pick the object instead."
+        message = (
+            f"{obj} is not visible because it is in {recep}. Go there to pick the object instead."
+        )
     return f"Last action is invalid. {message}"
 
 
@@ -77,7 +79,9 @@ class AlfredEnv(gym.Env[dict[str, str], np.int64]):
         if "episode_id" in options:
             split, _, index_text = str(options["episode_id"]).partition("/")
             if split not in SPLITS or not index_text.isdigit():
-                raise ValueError(f"episode id must be '<split>/<index>' with split in {', '.join(SPLITS)}")
+                raise ValueError(
+                    f"episode id must be '<split>/<index>' with split in {', '.join(SPLITS)}"
+                )
             index = int(index_text)
         else:
             split = str(options.get("split", self.split))
@@ -101,6 +105,7 @@ class AlfredEnv(gym.Env[dict[str, str], np.int64]):
         info = {
             "instruction": self.instruction,
             "actions": list(self.actions),
+            "global_actions": list(self.data.global_actions),
             "split": split,
             "episode_id": self.episode_id,
             "task_type": self.trial["task_type"],
@@ -110,7 +115,9 @@ class AlfredEnv(gym.Env[dict[str, str], np.int64]):
         }
         return self._obs(), info
 
-    def step(self, action: np.int64 | int) -> tuple[dict[str, str], float, bool, bool, dict[str, Any]]:
+    def step(
+        self, action: np.int64 | int
+    ) -> tuple[dict[str, str], float, bool, bool, dict[str, Any]]:
         if self.sim is None:
             raise RuntimeError("call reset() before step()")
         if not 0 <= int(action) < len(self.actions):
@@ -126,7 +133,9 @@ class AlfredEnv(gym.Env[dict[str, str], np.int64]):
         success = got == total
         reward = progress - self._progress
         self._progress = progress
-        truncated = not success and (self._steps >= MAX_EPISODE_STEPS or self._invalid >= MAX_INVALID_ACTIONS)
+        truncated = not success and (
+            self._steps >= MAX_EPISODE_STEPS or self._invalid >= MAX_INVALID_ACTIONS
+        )
         feedback = env_feedback(message, self.sim)
         s = self.sim.s
         info: dict[str, Any] = {
@@ -142,7 +151,8 @@ class AlfredEnv(gym.Env[dict[str, str], np.int64]):
             "num_invalid_actions": self._invalid,
             "instruction": self.instruction,
             "object_states": {
-                "cooled_objects": sorted(s.cooled), "heated_objects": sorted(s.heated),
+                "cooled_objects": sorted(s.cooled),
+                "heated_objects": sorted(s.heated),
                 "cleaned_objects": sorted(s.cleaned),
                 "visible_objs": sorted(o.oid for o in s.objs.values() if self.sim.visible(o)),
             },
@@ -155,17 +165,28 @@ class AlfredEnv(gym.Env[dict[str, str], np.int64]):
         assert self.sim is not None
         s = self.sim.s
         held = s.objs.get(s.holding or "")
-        ctx: dict[str, object] = {"holding": held is not None, "holding_knife": bool(held and held.type in KNIVES)}
+        ctx: dict[str, object] = {
+            "holding": held is not None,
+            "holding_knife": bool(held and held.type in KNIVES),
+        }
         target = name.split(" ")[-1]
-        found = [o for o in s.objs.values() if o.oid.split("|")[0].lower() == target.lower()
-                 or o.oid == s.scene.name_to_id.get(target)]
+        found = [
+            o
+            for o in s.objs.values()
+            if o.oid.split("|")[0].lower() == target.lower()
+            or o.oid == s.scene.name_to_id.get(target)
+        ]
         if found:
             ctx["target_exists"] = True
             ctx["target_enclosed"] = all(self.sim.enclosed(o) for o in found)
             if name.startswith(("open ", "close ")):
-                ctx["already_in_state"] = any(o.is_open == name.startswith("open ") for o in found if o.openable)
+                ctx["already_in_state"] = any(
+                    o.is_open == name.startswith("open ") for o in found if o.openable
+                )
             if name.startswith(("turn on ", "turn off ")):
-                ctx["already_in_state"] = any(o.is_on == name.startswith("turn on ") for o in found if o.toggleable)
+                ctx["already_in_state"] = any(
+                    o.is_on == name.startswith("turn on ") for o in found if o.toggleable
+                )
         else:
             ctx["target_exists"] = False
         return ctx
@@ -174,8 +195,14 @@ class AlfredEnv(gym.Env[dict[str, str], np.int64]):
         """The expert's plan from the current true state, as action ids."""
         if self.sim is None:
             raise RuntimeError("call reset() before expert_plan()")
-        names = expert_plan(self.data, self.sim.s, self.trial["task_type"], self.trial["pddl_params"],
-                            self.actions, self.options)
+        names = expert_plan(
+            self.data,
+            self.sim.s,
+            self.trial["task_type"],
+            self.trial["pddl_params"],
+            self.actions,
+            self.options,
+        )
         index = {n: i for i, n in enumerate(self.actions)}
         return [index[n] for n in names]
 
@@ -191,9 +218,19 @@ def observation_text(sim: AlfredSim | None) -> str:
     if sim is None:
         return ""
     s = sim.s
-    where = s.scene.id_to_name.get(s.agent or "", (s.agent or "").split("|")[0]) if s.agent else "its start position"
-    seen = sorted({s.scene.id_to_name.get(o.oid, o.type) for o in s.objs.values()
-                   if o.oid != s.agent and o.oid != s.holding and sim.visible(o) and o.pos is not None})
+    where = (
+        s.scene.id_to_name.get(s.agent or "", (s.agent or "").split("|")[0])
+        if s.agent
+        else "its start position"
+    )
+    seen = sorted(
+        {
+            s.scene.id_to_name.get(o.oid, o.type)
+            for o in s.objs.values()
+            if o.oid != s.agent and o.oid != s.holding and sim.visible(o) and o.pos is not None
+        }
+    )
     held = s.objs[s.holding].type if s.holding else "nothing"
-    text = f"The robot is at {where}. Visible: {', '.join(seen) if seen else 'nothing'}. Holding: {held}."
+    visible = ", ".join(seen) if seen else "nothing"
+    text = f"The robot is at {where}. Visible: {visible}. Holding: {held}."
     return "".join(ch for ch in text if ch in string.printable)

@@ -29,8 +29,15 @@ class _Stuck(Exception):
 
 
 class _Script:
-    def __init__(self, data: AlfredData, state: AlfState, task: str, params: dict[str, Any],
-                 actions: set[str], options: AlfredOptions) -> None:
+    def __init__(
+        self,
+        data: AlfredData,
+        state: AlfState,
+        task: str,
+        params: dict[str, Any],
+        actions: set[str],
+        options: AlfredOptions,
+    ) -> None:
         self.sim = AlfredSim(data, state.copy(), options)
         self.task, self.params, self.actions = task, params, actions
         self.out: list[str] = []
@@ -160,8 +167,14 @@ def _run(script: _Script, choice: int) -> None:
     if parent is None:
         raise _Stuck("no goal receptacle")
     if task == "pick_and_place_with_movable_recep":
-        mreceps = sorted((o for o in script.s.objs.values() if p["mrecep_target"] in o.oid and o.receptacle
-                          and o.pickupable), key=script.rank)
+        mreceps = sorted(
+            (
+                o
+                for o in script.s.objs.values()
+                if p["mrecep_target"] in o.oid and o.receptacle and o.pickupable
+            ),
+            key=script.rank,
+        )
         if not mreceps:
             raise _Stuck("no movable receptacle")
         m = mreceps[choice % len(mreceps)]
@@ -177,13 +190,21 @@ def _run(script: _Script, choice: int) -> None:
             todo = [t for t in script.targets() if t.oid not in inside]
             if not todo:
                 break
-            script.get(todo[0], lambda h: script.is_target(h) and h.oid not in inside)
+            placed = frozenset(inside)
+
+            def fresh(h: Obj, placed: frozenset[str] = placed) -> bool:
+                return script.is_target(h) and h.oid not in placed
+
+            script.get(todo[0], fresh)
             script.put_into(parent)
             if parent.openable and parent.is_open:  # or the next 'find' comes back to it
                 script.do(f"close the {script.name(parent)}")
         return
-    treat = {"pick_heat_then_place_in_recep": "heat", "pick_cool_then_place_in_recep": "cool",
-             "pick_clean_then_place_in_recep": "clean"}.get(task)
+    treat = {
+        "pick_heat_then_place_in_recep": "heat",
+        "pick_cool_then_place_in_recep": "cool",
+        "pick_clean_then_place_in_recep": "clean",
+    }.get(task)
     if treat is not None:
         done = {"heat": script.s.heated, "cool": script.s.cooled, "clean": script.s.cleaned}[treat]
         treated = [t for t in script.targets() if t.oid in done]
@@ -230,8 +251,14 @@ def _treat(script: _Script, treat: str) -> None:
         script.do("turn off the Faucet")
 
 
-def expert_plan(data: AlfredData, state: AlfState, task: str, params: dict[str, Any],
-                actions: list[str], options: AlfredOptions | None = None) -> list[str]:
+def expert_plan(
+    data: AlfredData,
+    state: AlfState,
+    task: str,
+    params: dict[str, Any],
+    actions: list[str],
+    options: AlfredOptions | None = None,
+) -> list[str]:
     """Action names that take `state` to the goal; [] when it already holds or none is found."""
     options = options or AlfredOptions()
     available = set(actions)

@@ -46,15 +46,23 @@ def goal_conditions(sim: AlfredSim, task_type: str, params: dict[str, Any]) -> t
         return ok + sliced_extra, ts
     if task_type == "look_at_obj_in_light":
         lamps = _named(sim, params.get("toggle_target", ""), "toggleable")
-        ok = int(s.holding in target_ids) + int(any(l.is_on and sim.visible(l) for l in lamps))
+        ok = int(s.holding in target_ids) + int(
+            any(lamp.is_on and sim.visible(lamp) for lamp in lamps)
+        )
         ts = 2
         if params.get("object_sliced"):
             ts, sliced_extra = ts + 1, int(bool(slices))
         return ok + sliced_extra, ts
-    if task_type in ("pick_heat_then_place_in_recep", "pick_cool_then_place_in_recep",
-                     "pick_clean_then_place_in_recep"):
-        done = {"pick_heat_then_place_in_recep": s.heated, "pick_cool_then_place_in_recep": s.cooled,
-                "pick_clean_then_place_in_recep": s.cleaned}[task_type]
+    if task_type in (
+        "pick_heat_then_place_in_recep",
+        "pick_cool_then_place_in_recep",
+        "pick_clean_then_place_in_recep",
+    ):
+        done = {
+            "pick_heat_then_place_in_recep": s.heated,
+            "pick_cool_then_place_in_recep": s.cooled,
+            "pick_clean_then_place_in_recep": s.cleaned,
+        }[task_type]
         placed = {oid for v in inside.values() for oid in v} & target_ids
         ok = int(bool(placed)) + int(bool(done & target_ids)) + int(bool(placed & done))
         ts = 3

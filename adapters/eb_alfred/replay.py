@@ -13,11 +13,30 @@ from typing import Any
 from adapters.eb_alfred.scene import BASINS
 from adapters.eb_alfred.sim import AlfredSim
 
-HEAT = ["open the Microwave", "put down the object in hand", "close the Microwave", "turn on the Microwave",
-        "turn off the Microwave", "open the Microwave", "pick up the {obj}", "close the Microwave"]
-COOL = ["open the Fridge", "put down the object in hand", "close the Fridge", "open the Fridge",
-        "pick up the {obj}", "close the Fridge"]
-CLEAN = ["put down the object in hand", "turn on the Faucet", "turn off the Faucet", "pick up the {obj}"]
+HEAT = [
+    "open the Microwave",
+    "put down the object in hand",
+    "close the Microwave",
+    "turn on the Microwave",
+    "turn off the Microwave",
+    "open the Microwave",
+    "pick up the {obj}",
+    "close the Microwave",
+]
+COOL = [
+    "open the Fridge",
+    "put down the object in hand",
+    "close the Fridge",
+    "open the Fridge",
+    "pick up the {obj}",
+    "close the Fridge",
+]
+CLEAN = [
+    "put down the object in hand",
+    "turn on the Faucet",
+    "turn off the Faucet",
+    "pick up the {obj}",
+]
 
 
 def _kind(oid: str) -> str:
@@ -60,7 +79,9 @@ def replay_high_pddl(sim: AlfredSim, steps: list[dict[str, Any]]) -> tuple[list[
         """Make the next put go to `recep_id`: EB puts into the receptacle of the last find."""
         cur = sim.s.cur_receptacle
         name = _find_name(sim, recep_id)
-        if cur not in (recep_id, name, _kind(recep_id)) and not (cur and recep_id.startswith(cur + "|")):
+        if cur not in (recep_id, name, _kind(recep_id)) and not (
+            cur and recep_id.startswith(cur + "|")
+        ):
             run(f"find a {name}")
 
     held_kind = ""

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 from adapters.eb_alfred.data import AlfredData
 
@@ -79,7 +80,9 @@ class Scene:
 
 def _static(data: AlfredData, oid: str, kind: str, pos: Pos | None) -> Obj:
     return Obj(
-        oid, kind, pos,
+        oid,
+        kind,
+        pos,
         receptacle=kind in data.receptacle_types,
         openable=kind in data.openable_types,
         toggleable=kind in TOGGLEABLE,
@@ -133,7 +136,10 @@ def build_scene(data: AlfredData, trial_id: str) -> Scene:
         while oid in objs:
             oid += "'"
         objs[oid] = Obj(
-            oid, kind, pos, pickupable=True,
+            oid,
+            kind,
+            pos,
+            pickupable=True,
             receptacle=kind in data.movable_receptacles,
             openable=kind in data.openable_types,
             sliceable=kind in SLICES,
@@ -173,7 +179,7 @@ def _placement_cost(o: Obj, r: Obj, visible_first: bool) -> float:
     return xz + (0.5 * dy if dy >= 0 else 3.0 * -dy)
 
 
-def _assign_parents(data: AlfredData, trial: dict, objs: dict[str, Obj]) -> None:
+def _assign_parents(data: AlfredData, trial: dict[str, Any], objs: dict[str, Obj]) -> None:
     known: dict[str, str] = {}
     # ALFRED tasks never start solved: an object the plan puts somewhere did not start there.
     not_in: dict[str, set[str]] = {}
@@ -189,7 +195,10 @@ def _assign_parents(data: AlfredData, trial: dict, objs: dict[str, Obj]) -> None
         if step["action"] in ("SliceObject", "ToggleObject") and not opened and "objectId" in step:
             visible_first.add(step["objectId"])
     for step in trial["high_pddl"]:
-        if step["action"] not in ("PickupObject", "SliceObject") or "coordinateReceptacleObjectId" not in step:
+        if (
+            step["action"] not in ("PickupObject", "SliceObject")
+            or "coordinateReceptacleObjectId" not in step
+        ):
             continue
         if step.get("objectId") in known:
             continue  # the first mention is where the object starts
@@ -197,8 +206,8 @@ def _assign_parents(data: AlfredData, trial: dict, objs: dict[str, Obj]) -> None
         centre = ((box[0] + box[1]) / 2, (box[4] + box[5]) / 2, (box[2] + box[3]) / 2)
         options = [o for o in objs.values() if o.type == kind and o.receptacle]
         if options and step.get("objectId") in objs:
-            best = min(options, key=lambda o: distance(o.pos, centre))
-            known[step["objectId"]] = best.oid
+            start = min(options, key=lambda o: distance(o.pos, centre))
+            known[step["objectId"]] = start.oid
     receptacles = [o for o in objs.values() if o.receptacle and o.pos is not None]
     for o in objs.values():
         if not o.pickupable:
@@ -206,7 +215,8 @@ def _assign_parents(data: AlfredData, trial: dict, objs: dict[str, Obj]) -> None
         if o.oid in known:
             o.parent = known[o.oid]
             continue
-        best, best_cost = None, math.inf
+        best: Obj | None = None
+        best_cost = math.inf
         for r in receptacles:
             if r.oid == o.oid or o.type not in data.accepts.get(r.type, ()):
                 continue
@@ -225,7 +235,9 @@ def _assign_parents(data: AlfredData, trial: dict, objs: dict[str, Obj]) -> None
 SURFACES = ("CounterTop", "DiningTable", "SideTable", "Desk", "CoffeeTable", "Shelf", "Dresser")
 
 
-def _stand_in_surface(data: AlfredData, o: Obj, objs: dict[str, Obj], excluded: set[str]) -> Obj | None:
+def _stand_in_surface(
+    data: AlfredData, o: Obj, objs: dict[str, Obj], excluded: set[str]
+) -> Obj | None:
     """A position-less surface of the scene (a stand-in from the type list) that takes `o`."""
     for kind in SURFACES:
         if kind in excluded or o.type not in data.accepts.get(kind, ()):
@@ -261,5 +273,7 @@ def _names_and_extras(data: AlfredData, scene: Scene) -> None:
     for n in sorted(extra_receps):
         if n.split("_")[0] in data.raw["open_objects"]:
             actions += [f"open the {n}", f"close the {n}"]
-    actions += [f"find a {n}" for n in sorted(extra_picks) if n.split("_")[0] in data.raw["pick_objects"]]
+    actions += [
+        f"find a {n}" for n in sorted(extra_picks) if n.split("_")[0] in data.raw["pick_objects"]
+    ]
     scene.extra_actions = actions

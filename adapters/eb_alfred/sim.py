@@ -18,8 +18,13 @@ from adapters.eb_alfred.data import AlfredData
 from adapters.eb_alfred.scene import BASINS, SLICES, Obj, Pos, Scene, distance
 
 REACH = 1.5  # gen/constants.py VISIBILITY_DISTANCE
-COMPANIONS = {"Faucet": {"Sink", "SinkBasin"}, "Sink": {"Faucet"}, "SinkBasin": {"Faucet"},
-              "StoveKnob": {"StoveBurner"}, "StoveBurner": {"StoveKnob"}}
+COMPANIONS = {
+    "Faucet": {"Sink", "SinkBasin"},
+    "Sink": {"Faucet"},
+    "SinkBasin": {"Faucet"},
+    "StoveKnob": {"StoveBurner"},
+    "StoveBurner": {"StoveKnob"},
+}
 KNIVES = {"Knife", "ButterKnife"}
 
 
@@ -138,7 +143,9 @@ class AlfredSim:
     def _target(self, name: str) -> str:
         """EBAlfEnv.step: an instance name (a name_to_id key) becomes its objectId."""
         oid = self.s.scene.name_to_id.get(name)
-        if oid is not None and (oid in self.s.objs or any(k.startswith(oid + "|") for k in self.s.objs)):
+        if oid is not None and (
+            oid in self.s.objs or any(k.startswith(oid + "|") for k in self.s.objs)
+        ):
             return oid  # after slicing, the instance name leads to its slices
         return name
 
@@ -154,12 +161,18 @@ class AlfredSim:
             keep = self.s.cur_receptacle
         self.s.cur_receptacle = keep
         for prefix, handler in (
-            ("find a ", self._find), ("pick up the ", self._pick), ("put down ", self._put),
-            ("drop ", self._drop), ("open the ", self._open), ("close the ", self._close),
-            ("turn on the ", self._turn_on), ("turn off the ", self._turn_off), ("slice the ", self._slice),
+            ("find a ", self._find),
+            ("pick up the ", self._pick),
+            ("put down ", self._put),
+            ("drop ", self._drop),
+            ("open the ", self._open),
+            ("close the ", self._close),
+            ("turn on the ", self._turn_on),
+            ("turn off the ", self._turn_off),
+            ("slice the ", self._slice),
         ):
             if action.startswith(prefix):
-                return handler(action[len(prefix):])
+                return handler(action[len(prefix) :])
         return f"Unknown action {action}"
 
     def _find(self, name: str) -> str:
@@ -204,8 +217,13 @@ class AlfredSim:
             if o.receptacle and o.oid != self.s.holding and o not in out:
                 out.append(o)
         at = self.s.agent
-        out.sort(key=lambda r: (not (at and (r.oid == at or r.oid.startswith(at + "|"))),
-                                distance(self.s.agent_pos, self.s.position(r)), r.oid))
+        out.sort(
+            key=lambda r: (
+                not (at and (r.oid == at or r.oid.startswith(at + "|"))),
+                distance(self.s.agent_pos, self.s.position(r)),
+                r.oid,
+            )
+        )
         return out[:2]
 
     def _put(self, _: str) -> str:
@@ -224,7 +242,10 @@ class AlfredSim:
             for r in candidates:
                 if r.openable and not r.is_open:
                     continue
-                if self.options.check_receptacle_types and held.name_type not in self.data.accepts.get(r.type, ()):
+                if (
+                    self.options.check_receptacle_types
+                    and held.name_type not in self.data.accepts.get(r.type, ())
+                ):
                     continue
                 held.parent = r.oid
                 held.pos = self.s.position(r)
@@ -288,7 +309,9 @@ class AlfredSim:
         if o.type == "Faucet":
             basins = [b for b in self.s.objs.values() if b.type == "SinkBasin"]
             if basins:
-                basin = min(basins, key=lambda b: (distance(self.s.position(o), self.s.position(b)), b.oid))
+                basin = min(
+                    basins, key=lambda b: (distance(self.s.position(o), self.s.position(b)), b.oid)
+                )
                 for c in self.s.descendants(basin.oid):
                     self.s.cleaned.add(c.oid)
                     c.dirty = False
@@ -313,7 +336,11 @@ class AlfredSim:
         del self.s.objs[o.oid]
         for k in range(1, SLICES.get(o.type, 1) + 1):
             piece = Obj(
-                f"{o.oid}|{o.type}Sliced_{k}", o.type, o.pos, pickupable=True, is_slice=True,
+                f"{o.oid}|{o.type}Sliced_{k}",
+                o.type,
+                o.pos,
+                pickupable=True,
+                is_slice=True,
                 parent=o.parent,
             )
             self.s.objs[piece.oid] = piece

@@ -18,8 +18,22 @@ from agent_runtime.parsing import parse_plan
 from agent_runtime.plan_text import plan_text
 from agent_runtime.policies.base import Generation, GenerationRequest, Policy, require_context
 
-PICK, PLACE, NAV = "pick up the ", "place at the ", "navigate to the "
-STATE_CHANGES = (PICK, PLACE, "open the ", "close the ")
+# Action-name prefixes of EB-Habitat ('navigate to the', 'place at the') and EB-ALFRED
+# ('find a', 'put down the object in hand', 'turn on the', 'slice the').
+PICK = "pick up the "
+PLACE = "place at the "
+NAV = ("navigate to the ", "find a ")
+PUT = "put down the object in hand"
+STATE_CHANGES = (
+    PICK,
+    PLACE,
+    PUT,
+    "open the ",
+    "close the ",
+    "turn on the ",
+    "turn off the ",
+    "slice the ",
+)
 KINDS = ("wrong_object", "missing_prerequisite", "wrong_receptacle", "repeated_state_change")
 
 
@@ -32,9 +46,11 @@ class Injection:
 
 
 def _same_prefix_other(
-    name: str, prefix: str, actions: ActionSpace, rng: random.Random
+    name: str, prefix: str | tuple[str, ...], actions: ActionSpace, rng: random.Random
 ) -> str | None:
-    others = [a for a in actions if a.startswith(prefix) and a != name]
+    prefixes = (prefix,) if isinstance(prefix, str) else prefix
+    own = next((p for p in prefixes if name.startswith(p)), prefixes[0])
+    others = [a for a in actions if a.startswith(own) and a != name]
     return rng.choice(others) if others else None
 
 
@@ -47,7 +63,10 @@ def candidates(names: list[str], actions: ActionSpace, rng: random.Random) -> li
         if name.startswith(PLACE) and (alt := _same_prefix_other(name, PLACE, actions, rng)):
             out.append(Injection("wrong_receptacle", i, name, alt))
         nxt = names[i + 1] if i + 1 < len(names) else ""
-        if name.startswith(NAV) and nxt.startswith(STATE_CHANGES):
+        if name.startswith(NAV) and nxt == PUT:  # EB-ALFRED puts where the last find went
+            if alt := _same_prefix_other(name, NAV, actions, rng):
+                out.append(Injection("wrong_receptacle", i, name, alt))
+        elif name.startswith(NAV) and nxt.startswith(STATE_CHANGES):
             if alt := _same_prefix_other(name, NAV, actions, rng):
                 out.append(Injection("missing_prerequisite", i, name, alt))
         if i > 0 and names[i - 1].startswith(STATE_CHANGES) and names[i - 1] != name:
