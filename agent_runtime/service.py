@@ -89,11 +89,12 @@ def _builder(family: str, options: PromptOptions) -> EBPromptBuilder:
 
 @lru_cache(maxsize=32)
 def default_actions(env_id: str) -> ActionSpace:
-    """An env's action list, read from a reset of its simulator (fixed-list envs only)."""
+    """An env's action list from a reset of its simulator: the global list where the env has
+    scene-specific extras (EB-ALFRED), since a request names no scene."""
     env = make_env(env_id)
     try:
         _, info = env.reset(seed=0)
-        return ActionSpace.of(info["actions"])
+        return ActionSpace.of(info.get("global_actions", info["actions"]))
     finally:
         env.close()
 

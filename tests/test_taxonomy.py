@@ -127,3 +127,68 @@ def test_failure_taxonomy_counts_steps_in_order():
     )
     assert t["subtypes"]["termination"] == 1
     assert t["rules"] == {"pick-without-navigation": 1, "place-empty-hand": 1}
+
+
+# -- EB-ALFRED ------------------------------------------------------------------------------------
+ALFRED_RULES = load_rules("eb_alfred")
+
+ALFRED_CASES = [
+    ("find-absent-object", ["find a Bread"]),
+    ("pick-absent-object", ["pick up the Bread"]),
+    ("pick-while-holding", ["find a Apple", "pick up the Apple", "pick up the Knife"]),
+    ("pick-from-closed-container", ["find a Apple", "pick up the Mug"]),
+    ("pick-without-find", ["pick up the Egg"]),
+    ("pick-after-wrong-find", ["find a Fridge", "pick up the Egg"]),
+    ("put-empty-hand", ["put down the object in hand"]),
+    (
+        "put-on-non-receptacle",
+        ["find a Apple", "pick up the Apple", "find a Knife", "put down the object in hand"],
+    ),
+    (
+        "put-into-closed",
+        ["find a Apple", "pick up the Apple", "find a Fridge", "put down the object in hand"],
+    ),
+    ("open-close-absent", ["open the Safe"]),
+    ("open-close-same-state", ["find a Fridge", "close the Fridge"]),
+    ("open-close-from-afar", ["open the Fridge"]),
+    ("open-close-failed", ["find a Apple", "open the Fridge"]),
+    ("toggle-absent", ["turn on the DeskLamp"]),
+    ("toggle-same-state", ["find a Faucet", "turn on the Faucet", "turn on the Faucet"]),
+    ("toggle-failed", ["turn on the Faucet"]),
+    ("slice-absent", ["slice the Bread"]),
+    ("slice-without-knife", ["find a Apple", "slice the Apple"]),
+    ("slice-failed", ["find a Knife", "pick up the Knife", "find a Fridge", "slice the Apple"]),
+]
+
+
+@pytest.mark.parametrize(("rule_id", "actions"), ALFRED_CASES, ids=[c[0] for c in ALFRED_CASES])
+def test_alfred_rule_on_real_feedback(rule_id, actions):
+    from adapters.eb_alfred.env import AlfredEnv, env_feedback
+    from tests.test_alfred import mini
+
+    env = AlfredEnv()
+    env.sim = mini()
+    previous = None
+    for name in actions[:-1]:
+        assert env.sim.step(name) == "", name
+        previous = name
+    context = env._failure_context(actions[-1])
+    message = env.sim.step(actions[-1])
+    assert message, "the last action must fail"
+    rule = ALFRED_RULES.classify(actions[-1], env_feedback(message, env.sim), context, previous)
+    assert rule is not None and rule.id == rule_id, (message, context, previous)
+
+
+def test_alfred_rules_for_harness_strings_the_sim_does_not_produce():
+    put = "Last action is invalid. Putting the object on Fridge failed. First check the receptacle is open or not. Also try other instances of the receptacle"
+    assert (
+        ALFRED_RULES.classify("put down the object in hand", put, {}, "open the Fridge").id
+        == "put-rejected"
+    )
+    moved = "Last action is invalid. Cannot move to Fridge"
+    assert ALFRED_RULES.classify("find a Fridge", moved, {}, None).id == "find-unreachable"
+
+
+def test_every_alfred_rule_has_a_case():
+    covered = {c[0] for c in ALFRED_CASES} | {"put-rejected", "find-unreachable"}
+    assert {r.id for r in ALFRED_RULES.rules} == covered

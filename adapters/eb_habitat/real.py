@@ -73,6 +73,8 @@ class RealHabitatEnv(gym.Env[dict[str, Any], Any]):
         # EBHabEnv walks its episodes in order; an episode id's index is informational here.
         raw = self._inner.reset()
         self._index += 1
+        # EBAlfEnv rebuilds its action list per scene; the space follows it.
+        self.action_space = spaces.Discrete(len(self._inner.language_skill_set))
         episode_id = (options or {}).get("episode_id", f"{self.split}/{self._index}")
         info = {
             "instruction": self._inner.episode_language_instruction,
