@@ -206,6 +206,17 @@ class AlfredEnv(gym.Env[dict[str, str], np.int64]):
         index = {n: i for i, n in enumerate(self.actions)}
         return [index[n] for n in names]
 
+    def record_plan(self) -> list[int]:
+        """The ALFRED record's own high-level plan as action ids, from the current state."""
+        if self.sim is None:
+            raise RuntimeError("call reset() before record_plan()")
+        from adapters.eb_alfred.replay import replay_high_pddl
+
+        probe = AlfredSim(self.data, self.sim.s.copy(), self.options)
+        names, _ = replay_high_pddl(probe, self.trial["high_pddl"])
+        index = {n: i for i, n in enumerate(self.actions)}
+        return [index[n] for n in names if n in index]
+
     def render(self) -> str | None:
         return self._obs()["text"] if self.render_mode == "ansi" else None
 

@@ -1,0 +1,165 @@
+"""Training examples (paper eqs. 5–9) and their exports (LLaMA-Factory sharegpt, OpenAI JSONL)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from agent_runtime.prompting import EBPromptBuilder, HistoryEntry, PromptOptions
+from agent_runtime.synth import prompts
+from agent_runtime.synth.annotate import Annotation, dump
+from agent_runtime.synth.trajectory import FailureOutcome, Trajectory
+
+
+@dataclass
+class Example:
+    kind: str  # success | failure
+    env: str
+    episode_id: str
+    split: str
+    step: int
+    input: str
+    output: str
+    images: list[str] = field(default_factory=list)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+def _builder(family: str, split: str) -> EBPromptBuilder:
+    # The INFUSER prompt the runtime serves with (`--prompt infuser`); text-only simulators.
+    return EBPromptBuilder(family, PromptOptions(variant="infuser", language_only=True), split)
+
+
+def success_example(traj: Trajectory, t: int, annotation: Annotation, family: str) -> Example:
+    """x = (g, h_t), y = (r_t, a*[t:T])  (eqs. 5, 6)."""
+    history = [HistoryEntry(s.action_id, s.feedback) for s in traj.steps[:t]]
+    text = _builder(family, traj.split).render_text(traj.instruction, traj.actions, history)
+    return Example(
+        "success",
+        traj.env,
+        traj.episode_id,
+        traj.split,
+        t,
+        text,
+        dump(annotation, traj.plan[t:], traj.actions, language_only=True),
+        meta={"annotation": annotation.source},
+    )
+
+
+def failure_example(
+    traj: Trajectory,
+    t: int,
+    failure: FailureOutcome,
+    annotation: Annotation,
+    family: str,
+    guidance: bool,
+    layout: str,
+    injected: dict[str, Any],
+) -> Example:
+    """x = (g, h_fail, a_fail, o_fail[, a*_fail]), y = (r_recovery, a*[t_fail:T])  (eqs. 7, 8)."""
+    if layout == "paper":
+        text = prompts.failure_recovery(
+            traj, t, failure.action_id, failure.feedback, failure.recovery, guidance, sft=True
+        )
+    else:
+        history = [HistoryEntry(s.action_id, s.feedback) for s in traj.steps[:t]]
+        history.append(HistoryEntry(failure.action_id, failure.feedback))
+        text = _builder(family, traj.split).render_text(traj.instruction, traj.actions, history)
+        if guidance:
+            text += prompts.guidance_block(failure.recovery, traj.actions)
+    return Example(
+        "failure",
+        traj.env,
+        traj.episode_id,
+        traj.split,
+        t,
+        text,
+        dump(annotation, failure.recovery, traj.actions, language_only=True),
+        meta={
+            "annotation": annotation.source,
+            "failed_action_id": failure.action_id,
+            "failed_action": traj.actions[failure.action_id],
+            "feedback": failure.feedback,
+            "failed_action_succeeded": failure.success,
+            "expert_action": traj.steps[t].action_name,
+            "recovered": failure.recovered,
+            "guidance": guidance,
+            "layout": layout,
+            **injected,
+        },
+    )
+
+
+def read_examples(path: Path) -> list[Example]:
+    if not path.exists():
+        return []
+    return [
+        Example(**json.loads(line))
+        for line in path.read_text(encoding="utf-8").splitlines()
+        if line.strip()
+    ]
+
+
+def example_line(example: Example) -> str:
+    return json.dumps(asdict(example), ensure_ascii=False) + "\n"
+
+
+def _user_content(example: Example) -> str:
+    # LLaMA-Factory's multimodal sharegpt marks each image with an <image> token in the text.
+    return "<image>" * len(example.images) + example.input
+
+
+def write_llama_factory(examples: Sequence[Example], directory: Path, name: str) -> Path:
+    directory.mkdir(parents=True, exist_ok=True)
+    rows = [
+        {
+            "messages": [
+                {"role": "user", "content": _user_content(e)},
+                {"role": "assistant", "content": e.output},
+            ],
+            "images": list(e.images),
+        }
+        for e in examples
+    ]
+    data_file = directory / f"{name}.json"
+    data_file.write_text(json.dumps(rows, ensure_ascii=False, indent=1), encoding="utf-8")
+    info = {
+        name: {
+            "file_name": data_file.name,
+            "formatting": "sharegpt",
+            "columns": {"messages": "messages", "images": "images"},
+            "tags": {
+                "role_tag": "role",
+                "content_tag": "content",
+                "user_tag": "user",
+                "assistant_tag": "assistant",
+                "system_tag": "system",
+            },
+        }
+    }
+    (directory / "dataset_info.json").write_text(json.dumps(info, indent=1), encoding="utf-8")
+    return data_file
+
+
+def write_openai_jsonl(examples: Iterable[Example], path: Path) -> Path:
+    with path.open("w", encoding="utf-8") as fh:
+        for e in examples:
+            content: Any = e.input
+            if e.images:
+                content = [{"type": "image_url", "image_url": {"url": u}} for u in e.images]
+                content.append({"type": "text", "text": e.input})
+            fh.write(
+                json.dumps(
+                    {
+                        "messages": [
+                            {"role": "user", "content": content},
+                            {"role": "assistant", "content": e.output},
+                        ]
+                    },
+                    ensure_ascii=False,
+                )
+                + "\n"
+            )
+    return path
