@@ -104,17 +104,53 @@ def run_parser() -> argparse.ArgumentParser:
         default=None,
         help="maxLength on the text fields of the constrained schema",
     )
+    ap.add_argument(
+        "--max-plan-items",
+        type=int,
+        default=20,
+        help="maxItems of the constrained schema (default 20, the harness's limit)",
+    )
     ap.add_argument("--name-policy", choices=NAME_POLICIES, default="trust-id")
     ap.add_argument(
         "--no-repair", action="store_true", help="parse like the harness: raw json.loads only"
     )
+    ap.add_argument(
+        "--vllm-mode",
+        choices=("inproc", "server"),
+        default="inproc",
+        help="--policy vllm: in-process engine or a managed OpenAI-compatible server",
+    )
+    ap.add_argument(
+        "--dtype",
+        default=None,
+        help="--policy vllm: model dtype (default auto; float32 for embedded)",
+    )
+    ap.add_argument("--max-model-len", type=int, default=8192)
+    ap.add_argument("--tensor-parallel-size", type=int, default=1)
+    ap.add_argument("--gpu-memory-utilization", type=float, default=None)
+    ap.add_argument("--no-prefix-caching", action="store_true")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--no-report", action="store_true", help="do not write report.html")
     _prompt_args(ap)
     return ap
 
 
-def _policy_options(args: argparse.Namespace, env_id: str) -> dict[str, Any]:
+def _policy_options(
+    args: argparse.Namespace, env_id: str, out: Path | None = None
+) -> dict[str, Any]:
+    if args.policy == "vllm":
+        if not args.model:
+            raise ConfigError("--policy vllm needs --model PATH_OR_NAME (e.g. smollm2)")
+        return {
+            "model": args.model,
+            "mode": args.vllm_mode,
+            "dtype": args.dtype,
+            "max_model_len": args.max_model_len,
+            "tensor_parallel_size": args.tensor_parallel_size,
+            "gpu_memory_utilization": args.gpu_memory_utilization,
+            "enable_prefix_caching": not args.no_prefix_caching,
+            "log_dir": out,
+        }
     if args.policy.startswith(("http://", "https://")):
         return {
             "env": env_id,
@@ -127,6 +163,7 @@ def _policy_options(args: argparse.Namespace, env_id: str) -> dict[str, Any]:
                 "image_position": args.image_position,
                 "response_schema": args.schema,
                 "max_text_length": args.max_text_length,
+                "max_plan_items": args.max_plan_items,
                 "name_policy": args.name_policy,
                 "repair": not args.no_repair,
                 "temperature": args.temperature,
@@ -168,11 +205,25 @@ def _description(args: argparse.Namespace, env_id: str, ids: list[str]) -> dict[
         },
         "schema": args.schema,
         "max_text_length": args.max_text_length,
+        "max_plan_items": args.max_plan_items,
         "name_policy": args.name_policy,
         "repair": not args.no_repair,
         "temperature": args.temperature,
         "max_tokens": args.max_tokens,
     }
+
+
+def _decoding_line(summary: dict[str, Any]) -> str:
+    backend = summary.get("backend", {})
+    d = summary.get("decoding", {})
+    verified = backend.get("constrained_verified")
+    check = " (verified by the start-up probe)" if verified else ""
+    model = f", model {backend['model']}" if backend.get("model") else ""
+    if d.get("constrained"):
+        decoding = f"constrained by the per-episode schema{check}"
+    else:
+        decoding = f"{d.get('schema', '?')} schema"
+    return f"backend {backend.get('backend', summary['policy'])}{model}; decoding {decoding}"
 
 
 def format_summary(summary: dict[str, Any], run: Run | None = None) -> str:
@@ -208,6 +259,7 @@ def format_summary(summary: dict[str, Any], run: Run | None = None) -> str:
         f"failed actions {summary['failed_actions']} (injected {summary['injected_failures']}), "
         f"episodes with failures {summary['episodes_with_failures']}, "
         f"of which succeeded {summary['recovered_episodes']}",
+        _decoding_line(summary),
         f"parse errors {summary['parse_errors']}, invalid outputs {summary['invalid_outputs']}, "
         f"empty plans {summary['empty_plans']}, "
         f"invalid action ratio {summary['invalid_action_ratio']:.3f}",
@@ -227,18 +279,17 @@ async def _run(args: argparse.Namespace) -> int:
     if args.resume and args.out is None:
         raise ConfigError("--resume needs --out DIR (the run to continue)")
     ids = episode_ids(info, args.episodes, args.split)
-    policy = make_policy(
-        args.policy, inject_failures=args.inject_failures, **_policy_options(args, info.env_id)
-    )
+    safe_policy = args.policy.replace(":", "_").replace("/", "_")
+    default_out = Path("runs") / f"{args.env}-{safe_policy}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out = args.out or default_out
+    options = _policy_options(args, info.env_id, out)
+    policy = make_policy(args.policy, inject_failures=args.inject_failures, **options)
     if args.policy == "expert":
         print(
             "Using the built-in expert policy (a planner over the simulator's true state). "
             "To evaluate a model: --policy openai --model NAME --base-url http://HOST:PORT/v1",
             file=sys.stderr,
         )
-    safe_policy = args.policy.replace(":", "_").replace("/", "_")
-    default_out = Path("runs") / f"{args.env}-{safe_policy}-{time.strftime('%Y%m%d-%H%M%S')}"
-    out = args.out or default_out
     config = RunConfig(
         env=info.env_id,
         episode_ids=ids,
@@ -250,6 +301,7 @@ async def _run(args: argparse.Namespace) -> int:
             repair=not args.no_repair,
             schema=args.schema,
             max_text_length=args.max_text_length,
+            max_plan_items=args.max_plan_items,
             temperature=args.temperature,
             max_tokens=args.max_tokens,
         ),

@@ -14,7 +14,7 @@ from agent_runtime.parsing import NamePolicy, ParseResult, parse_plan
 from agent_runtime.policies.base import Generation, GenerationRequest, Policy, PolicyContext
 from agent_runtime.prompting import ChatTurn, EBPromptBuilder, HistoryEntry, prompt_sha256
 from agent_runtime.records import StepRecord, StepStatus, UsageRecord
-from agent_runtime.schemas import constrained_plan_schema, embodied_planning_schema
+from agent_runtime.schemas import MAX_PLAN_ITEMS, constrained_plan_schema, embodied_planning_schema
 
 
 @dataclass(frozen=True)
@@ -34,13 +34,19 @@ class Prompt:
 
 
 def response_schema(
-    mode: str, actions: ActionSpace, language_only: bool, max_text_length: int | None = None
+    mode: str,
+    actions: ActionSpace,
+    language_only: bool,
+    max_text_length: int | None = None,
+    max_items: int = MAX_PLAN_ITEMS,
 ) -> dict[str, Any] | None:
     """The schema sent with each request: 'generic' (the harness's), 'constrained' or 'none'."""
     if mode == "none":
         return None
     if mode == "constrained":
-        return constrained_plan_schema(actions, language_only, max_text_length=max_text_length)
+        return constrained_plan_schema(
+            actions, language_only, max_items=max_items, max_text_length=max_text_length
+        )
     return embodied_planning_schema(language_only)
 
 

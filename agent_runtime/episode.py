@@ -37,6 +37,7 @@ class EpisodeConfig:
     repair: bool = True
     schema: SchemaMode = "generic"
     max_text_length: int | None = None
+    max_plan_items: int = 20  # maxItems of the constrained schema (the harness's plan limit)
     temperature: float = 0.0
     max_tokens: int = 2048
 
@@ -120,7 +121,11 @@ class EpisodeRunner:
         split = str(info.get("split", episode_id.partition("/")[0]))
         self.builder = EBPromptBuilder(self.config.prompt_family, options, split)
         self.schema = response_schema(
-            self.config.schema, self.actions, self.language_only, self.config.max_text_length
+            self.config.schema,
+            self.actions,
+            self.language_only,
+            self.config.max_text_length,
+            self.config.max_plan_items,
         )
         ep = _Episode(episode_id)
         while not ep.stop_reason:

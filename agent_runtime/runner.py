@@ -98,5 +98,14 @@ async def run_episodes(
     )
     steps = [s for s in read_jsonl(config.out_dir / STEPS) if s.get("episode_id") in wanted]
     summary["failure_taxonomy"] = failure_taxonomy(steps, load_rules(info.prompt_family))
+    describe = getattr(policy, "describe", None)
+    inner = getattr(policy, "inner", None)
+    if describe is None and inner is not None:
+        describe = getattr(inner, "describe", None)
+    summary["backend"] = describe() if callable(describe) else {"backend": policy.name}
+    summary["decoding"] = {
+        "schema": config.episode.schema,
+        "constrained": config.episode.schema == "constrained",
+    }
     results.write_summary(summary)
     return RunOutcome(summary, records, skipped=len(config.episode_ids) - len(todo), ran=len(todo))

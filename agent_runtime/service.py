@@ -210,7 +210,11 @@ class PolicyService:
             observation.text,
         )
         schema = response_schema(
-            options.response_schema, actions, language_only, options.max_text_length
+            options.response_schema,
+            actions,
+            language_only,
+            options.max_text_length,
+            options.max_plan_items,
         )
         context = PolicyContext(
             episode_key,

@@ -43,6 +43,7 @@ class ActOptions(_Strict):
     image_position: Literal["before", "after"] = "before"
     response_schema: Literal["generic", "constrained", "none"] = "generic"
     max_text_length: int | None = Field(None, ge=1)
+    max_plan_items: int = Field(20, ge=1, le=100)
     name_policy: Literal["trust-id", "trust-name", "reject"] = "trust-id"
     repair: bool = True
     temperature: float = Field(0.0, ge=0.0, le=2.0)

@@ -21,6 +21,7 @@ REGISTRY: dict[str, str] = {
     "random": "agent_runtime.policies.random_policy:RandomPolicy",
     "openai": "agent_runtime.policies.openai_compat:OpenAIPolicy",
     "replay": "agent_runtime.policies.replay:ReplayPolicy",
+    "vllm": "agent_runtime.policies.vllm_backend:VLLMPolicy",
 }
 
 
@@ -42,7 +43,7 @@ def make_policy(spec: str, inject_failures: float = 0.0, **options: Any) -> Poli
     factory = getattr(importlib.import_module(module_name), attr)
     if name == "replay":
         policy: Policy = factory(arg)
-    elif name == "openai":
+    elif name in ("openai", "vllm"):
         policy = factory(**options)
     else:
         policy = factory()
