@@ -94,15 +94,16 @@ def run_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--schema",
         choices=("generic", "constrained", "none"),
-        default="generic",
-        help="response schema: EmbodiedBench's generic one, the per-episode constrained one, "
-        "or none",
+        default=None,
+        help="response schema: EmbodiedBench's generic one (default), the per-episode "
+        "constrained one (default for --policy vllm), or none",
     )
     ap.add_argument(
         "--max-text-length",
         type=int,
         default=None,
-        help="maxLength on the text fields of the constrained schema",
+        help="maxLength on the text fields of the constrained schema (default 200 for "
+        "--policy vllm: small models otherwise loop inside an unbounded string)",
     )
     ap.add_argument(
         "--max-plan-items",
@@ -273,6 +274,10 @@ def format_summary(summary: dict[str, Any], run: Run | None = None) -> str:
 
 
 async def _run(args: argparse.Namespace) -> int:
+    if args.schema is None:
+        args.schema = "constrained" if args.policy == "vllm" else "generic"
+    if args.max_text_length is None and args.policy == "vllm":
+        args.max_text_length = 200
     info = resolve_env(args.env)
     if args.episodes < 1:
         raise ConfigError("--episodes must be >= 1")

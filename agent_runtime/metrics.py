@@ -88,6 +88,7 @@ def summarize(
         "episodes_with_failures": len(with_failures),
         "recovered_episodes": sum(r.success for r in with_failures),
         "error_persistence": error_persistence([r.action_outcomes for r in records]),
+        "usage": _usage(records),
         "episode_errors": errors,
         "wall_seconds": wall_seconds,
     }
@@ -120,4 +121,16 @@ def recovery_within(outcomes: list[list[bool]], max_k: int = 5) -> dict[int, flo
     return {
         k: (100.0 * sum(1 for d in distances if d is not None and d <= k) / total if total else 0.0)
         for k in range(1, max_k + 1)
+    }
+
+
+def _usage(records: Sequence[EpisodeRecord]) -> dict[str, float]:
+    """Token totals; `cached_fraction` is the share of prompt tokens the backend reused."""
+    prompt = sum(r.usage.prompt_tokens for r in records)
+    cached = sum(r.usage.cached_tokens for r in records)
+    return {
+        "prompt_tokens": prompt,
+        "completion_tokens": sum(r.usage.completion_tokens for r in records),
+        "cached_tokens": cached,
+        "cached_fraction": cached / prompt if prompt else 0.0,
     }

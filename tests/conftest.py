@@ -32,3 +32,14 @@ def _clean_env(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def read_jsonl(path: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def pytest_collection_modifyitems(config, items):
+    import importlib.util
+
+    if importlib.util.find_spec("vllm") is not None:
+        return
+    skip = pytest.mark.skip(reason="vLLM is not installed (the CI's vllm-cpu stage runs these)")
+    for item in items:
+        if "vllm" in item.keywords:
+            item.add_marker(skip)

@@ -233,6 +233,9 @@ class VLLMPolicy:
             if callable(shutdown):
                 shutdown()
             self._engine = None
+            import gc
+
+            gc.collect()  # let the engine's finaliser run now, not during interpreter teardown
 
     # -- generation -------------------------------------------------------------------------------
     async def generate(self, request: GenerationRequest) -> Generation:

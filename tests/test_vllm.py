@@ -1,0 +1,160 @@
+"""vLLM backend tests. The real-engine ones run in the CI's vllm-cpu stage (`pytest -m vllm`)."""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import importlib.util
+import json
+
+import jsonschema
+import pytest
+
+from agent_runtime.errors import MissingDependency
+from agent_runtime.policies.base import GenerationRequest
+from agent_runtime.policies.vllm_backend import VLLMPolicy, _text_and_images
+
+HAS_VLLM = importlib.util.find_spec("vllm") is not None
+
+
+def test_messages_are_flattened_for_the_chat_template():
+    png = base64.b64encode(
+        bytes.fromhex(
+            "89504e470d0a1a0a0000000d4948445200000001000000010802000000907753de"
+            "0000000c4944415408d763f8ffff3f0005fe02fea7d6a0b00000000049454e44ae426082"
+        )
+    ).decode()
+    pytest.importorskip("PIL")
+    msgs = [
+        {"role": "user", "content": [{"type": "text", "text": "a"}, {"type": "text", "text": "b"}]},
+        {"role": "assistant", "content": [{"type": "text", "text": "c"}]},
+        {
+            "role": "user",
+            "content": [
+                {"type": "image_url", "image_url": {"url": "data:image/png;base64," + png}},
+                {"type": "text", "text": "d"},
+            ],
+        },
+    ]
+    chat, images = _text_and_images(msgs)
+    assert chat[0] == {"role": "user", "content": "ab"} and chat[1]["content"] == "c"
+    assert (
+        chat[2]["content"] == [{"type": "image"}, {"type": "text", "text": "d"}]
+        and len(images) == 1
+    )
+
+
+@pytest.mark.skipif(HAS_VLLM, reason="vLLM is installed")
+def test_missing_vllm_names_the_extra():
+    policy = VLLMPolicy("some/model", probe=False)
+    with pytest.raises(MissingDependency, match=r"infuser-runtime\[vllm\]"):
+        asyncio.run(policy.generate(GenerationRequest([{"role": "user", "content": "x"}])))
+
+
+def _habitat_schema():
+    from adapters.eb_habitat.data import load_data
+    from agent_runtime.actions import ActionSpace
+    from agent_runtime.schemas import constrained_plan_schema
+
+    actions = ActionSpace.of(load_data().action_names)
+    return actions, constrained_plan_schema(
+        actions, language_only=True, max_text_length=80, max_items=5
+    )
+
+
+@pytest.mark.vllm
+def test_inproc_generation_honours_the_constrained_schema():
+    actions, schema = _habitat_schema()
+    policy = VLLMPolicy("smollm2", mode="inproc")
+
+    async def go():
+        try:
+            msg = [
+                {
+                    "role": "user",
+                    "content": [{"type": "text", "text": "Plan: move the apple to the sofa."}],
+                }
+            ]
+            return await policy.generate(
+                GenerationRequest(msg, schema, max_tokens=400)
+            ), policy.describe()
+        finally:
+            await policy.aclose()
+
+    gen, described = asyncio.run(go())
+    jsonschema.validate(json.loads(gen.text), schema)
+    assert gen.usage.prompt_tokens > 0 and gen.usage.completion_tokens > 0
+    assert described["constrained_verified"] is True
+
+
+@pytest.mark.vllm
+def test_managed_server_answers_the_openai_client(tmp_path):
+    import openai
+
+    actions, schema = _habitat_schema()
+    policy = VLLMPolicy("smollm2", mode="server", log_dir=tmp_path)
+
+    async def go():
+        try:
+            msg = [
+                {
+                    "role": "user",
+                    "content": [{"type": "text", "text": "Plan: move the apple to the sofa."}],
+                }
+            ]
+            gen = await policy.generate(GenerationRequest(msg, schema, max_tokens=400))
+            base = str(policy._client._client.base_url)
+            reply = await asyncio.to_thread(
+                lambda: openai.OpenAI(base_url=base, api_key="x").chat.completions.create(
+                    model="smollm2",
+                    messages=msg,
+                    max_tokens=400,
+                    response_format={
+                        "type": "json_schema",
+                        "json_schema": {"name": "embodied_planning", "schema": schema},
+                    },
+                )
+            )
+            return gen, reply
+        finally:
+            await policy.aclose()
+
+    gen, reply = asyncio.run(go())
+    jsonschema.validate(json.loads(gen.text), schema)
+    jsonschema.validate(json.loads(reply.choices[0].message.content), schema)
+    assert (tmp_path / "vllm-server.log").exists()
+
+
+@pytest.mark.vllm
+def test_agent_run_with_the_embedded_model_has_no_parse_errors(tmp_path):
+    from agent_runtime.cli import run_main
+
+    out = tmp_path / "vllm"
+    assert (
+        run_main(
+            [
+                "--env",
+                "habitat",
+                "--episodes",
+                "3",
+                "--policy",
+                "vllm",
+                "--model",
+                "smollm2",
+                "--out",
+                str(out),
+                "--no-progress",
+                "--no-report",
+            ]
+        )
+        == 0
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    assert (
+        summary["episodes"] == 3
+        and summary["parse_errors"] == 0
+        and summary["invalid_outputs"] == 0
+    )
+    assert summary["decoding"]["constrained"] is True
+    assert summary["backend"]["backend"] == "vllm" and summary["backend"]["model"] == "smollm2"
+    assert summary["backend"]["constrained_verified"] is True
