@@ -15,6 +15,14 @@ from agent_runtime.policies.base import GenerationRequest
 from agent_runtime.policies.vllm_backend import VLLMPolicy, _text_and_images
 
 HAS_VLLM = importlib.util.find_spec("vllm") is not None
+# torch, vllm and transformers raise deprecation and resource warnings of their own.
+pytestmark = pytest.mark.filterwarnings(
+    "ignore::DeprecationWarning",
+    "ignore::FutureWarning",
+    "ignore::UserWarning",
+    "ignore::ResourceWarning",
+    "ignore::pytest.PytestUnraisableExceptionWarning",
+)
 
 
 def test_messages_are_flattened_for_the_chat_template():

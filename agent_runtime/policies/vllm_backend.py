@@ -164,6 +164,9 @@ class VLLMPolicy:
             str(port),
             "--served-model-name",
             self.model_name,
+            # no free whitespace inside constrained JSON: small models otherwise pad with it
+            "--structured-outputs-config",
+            json.dumps({"disable_any_whitespace": True}),
         ]
         for key, value in self._engine_kwargs(path).items():
             flag = "--" + key.replace("_", "-")
@@ -263,7 +266,9 @@ class VLLMPolicy:
         params = SamplingParams(
             temperature=request.temperature,
             max_tokens=request.max_tokens,
-            structured_outputs=StructuredOutputsParams(json=request.response_schema)
+            structured_outputs=StructuredOutputsParams(
+                json=request.response_schema, disable_any_whitespace=True
+            )
             if request.response_schema is not None
             else None,
         )
