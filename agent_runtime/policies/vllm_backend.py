@@ -166,7 +166,7 @@ class VLLMPolicy:
             self.model_name,
             # no free whitespace inside constrained JSON: small models otherwise pad with it
             "--structured-outputs-config",
-            json.dumps({"disable_any_whitespace": True}),
+            json.dumps({"backend": "xgrammar", "disable_any_whitespace": True}),
         ]
         for key, value in self._engine_kwargs(path).items():
             flag = "--" + key.replace("_", "-")
