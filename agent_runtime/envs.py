@@ -76,6 +76,17 @@ def make_env(name: str, **kwargs: Any) -> gymnasium.Env[Any, Any]:
     return gymnasium.make(info.env_id, **kwargs)
 
 
+def parse_episode_id(episode_id: str, splits: tuple[str, ...]) -> tuple[str, int]:
+    """`'<split>/<index>'` -> (split, index); ValueError naming the splits otherwise."""
+    split, _, index = str(episode_id).partition("/")
+    if split not in splits or not index.isdigit():
+        raise ValueError(
+            f"episode id must be '<split>/<index>' with split in {', '.join(splits)}; "
+            f"got {episode_id!r}"
+        )
+    return split, int(index)
+
+
 def episode_ids(info: EnvInfo, count: int, split: str = "all") -> list[str]:
     """`<split>/<index>` ids; with split 'all', splits take turns so every split is covered."""
     if split == "all":

@@ -26,6 +26,7 @@ from agent_runtime.prompting import (
     PromptOptions,
     actions_from_prompt,
 )
+from agent_runtime.records import UsageRecord
 from agent_runtime.schemas import SCHEMA_NAME, constrained_plan_schema
 from agent_runtime.telemetry import ServerMetrics
 from agent_runtime.wire import (
@@ -42,7 +43,6 @@ from agent_runtime.wire import (
     SessionCreated,
     SessionView,
     TimingsOut,
-    UsageOut,
 )
 
 
@@ -279,7 +279,7 @@ class PolicyService:
                 constrained=options.response_schema == "constrained",
                 prompt_sha256=d.prompt.sha256,
             ),
-            usage=UsageOut(**usage.__dict__) if usage else None,
+            usage=UsageRecord(**usage.__dict__) if usage else None,
             timings=TimingsOut(model_s=d.model_s, runtime_s=d.runtime_s),
         )
 

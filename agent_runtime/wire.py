@@ -10,6 +10,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from agent_runtime.records import UsageRecord
+
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -98,12 +100,6 @@ class Diagnostics(BaseModel):
     prompt_sha256: str
 
 
-class UsageOut(BaseModel):
-    prompt_tokens: int = 0
-    completion_tokens: int = 0
-    cached_tokens: int = 0
-
-
 class TimingsOut(BaseModel):
     model_s: float
     runtime_s: float
@@ -116,7 +112,7 @@ class ActResponse(BaseModel):
     language_plan: str = ""
     raw_text: str
     diagnostics: Diagnostics
-    usage: UsageOut | None = None
+    usage: UsageRecord | None = None
     timings: TimingsOut
 
 

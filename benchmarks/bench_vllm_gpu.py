@@ -25,13 +25,34 @@ from pathlib import Path
 
 ARCHS = {
     # Qwen2.5-VL-7B-Instruct's language model and vision tower dimensions (its config.json).
-    "qwen2.5-vl-7b": dict(hidden_size=3584, intermediate_size=18944, num_hidden_layers=28,
-                          num_attention_heads=28, num_key_value_heads=4, vision_depth=32,
-                          vision_hidden=1280, vision_out=3584),
-    "tiny": dict(hidden_size=64, intermediate_size=128, num_hidden_layers=2, num_attention_heads=4,
-                 num_key_value_heads=2, vision_depth=2, vision_hidden=64, vision_out=64),
+    "qwen2.5-vl-7b": dict(
+        hidden_size=3584,
+        intermediate_size=18944,
+        num_hidden_layers=28,
+        num_attention_heads=28,
+        num_key_value_heads=4,
+        vision_depth=32,
+        vision_hidden=1280,
+        vision_out=3584,
+    ),
+    "tiny": dict(
+        hidden_size=64,
+        intermediate_size=128,
+        num_hidden_layers=2,
+        num_attention_heads=4,
+        num_key_value_heads=2,
+        vision_depth=2,
+        vision_hidden=64,
+        vision_out=64,
+    ),
 }
-VISION_TOKENS = ["<|vision_start|>", "<|vision_end|>", "<|vision_pad|>", "<|image_pad|>", "<|video_pad|>"]
+VISION_TOKENS = [
+    "<|vision_start|>",
+    "<|vision_end|>",
+    "<|vision_pad|>",
+    "<|image_pad|>",
+    "<|video_pad|>",
+]
 CHAT_TEMPLATE = (
     "{% for message in messages %}<|im_start|>{{ message['role'] }}\n"
     "{% if message['content'] is string %}{{ message['content'] }}{% else %}"
@@ -56,17 +77,29 @@ def build_model(arch: str, out: Path) -> Path:
     vocab = (len(tokenizer) + 127) // 128 * 128
     config = Qwen2_5_VLConfig(
         text_config=dict(
-            vocab_size=vocab, hidden_size=dims["hidden_size"], intermediate_size=dims["intermediate_size"],
-            num_hidden_layers=dims["num_hidden_layers"], num_attention_heads=dims["num_attention_heads"],
-            num_key_value_heads=dims["num_key_value_heads"], max_position_embeddings=32768,
-            rope_scaling={"type": "mrope", "mrope_section": [16, 24, 24]} if arch != "tiny"
+            vocab_size=vocab,
+            hidden_size=dims["hidden_size"],
+            intermediate_size=dims["intermediate_size"],
+            num_hidden_layers=dims["num_hidden_layers"],
+            num_attention_heads=dims["num_attention_heads"],
+            num_key_value_heads=dims["num_key_value_heads"],
+            max_position_embeddings=32768,
+            rope_scaling={"type": "mrope", "mrope_section": [16, 24, 24]}
+            if arch != "tiny"
             else {"type": "mrope", "mrope_section": [2, 3, 3]},
         ),
-        vision_config=dict(depth=dims["vision_depth"], hidden_size=dims["vision_hidden"],
-                           out_hidden_size=dims["vision_out"], num_heads=max(1, dims["vision_hidden"] // 80)),
-        image_token_id=ids["<|image_pad|>"], video_token_id=ids["<|video_pad|>"],
-        vision_start_token_id=ids["<|vision_start|>"], vision_end_token_id=ids["<|vision_end|>"],
-        bos_token_id=tokenizer.bos_token_id, eos_token_id=tokenizer.convert_tokens_to_ids("<|im_end|>"),
+        vision_config=dict(
+            depth=dims["vision_depth"],
+            hidden_size=dims["vision_hidden"],
+            out_hidden_size=dims["vision_out"],
+            num_heads=max(1, dims["vision_hidden"] // 80),
+        ),
+        image_token_id=ids["<|image_pad|>"],
+        video_token_id=ids["<|video_pad|>"],
+        vision_start_token_id=ids["<|vision_start|>"],
+        vision_end_token_id=ids["<|vision_end|>"],
+        bos_token_id=tokenizer.bos_token_id,
+        eos_token_id=tokenizer.convert_tokens_to_ids("<|im_end|>"),
     )
     dtype = torch.bfloat16 if torch.cuda.is_available() else torch.float32
     torch.manual_seed(0)
@@ -74,30 +107,53 @@ def build_model(arch: str, out: Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     model.save_pretrained(str(out), safe_serialization=True)
     tokenizer.save_pretrained(str(out))
-    (out / "preprocessor_config.json").write_text(json.dumps({
-        "image_processor_type": "Qwen2VLImageProcessor", "processor_class": "Qwen2_5_VLProcessor",
-        "min_pixels": 3136, "max_pixels": 12845056, "patch_size": 14, "temporal_patch_size": 2,
-        "merge_size": 2, "image_mean": [0.48145466, 0.4578275, 0.40821073],
-        "image_std": [0.26862954, 0.26130258, 0.27577711], "do_resize": True, "do_normalize": True,
-    }, indent=1))
+    (out / "preprocessor_config.json").write_text(
+        json.dumps(
+            {
+                "image_processor_type": "Qwen2VLImageProcessor",
+                "processor_class": "Qwen2_5_VLProcessor",
+                "min_pixels": 3136,
+                "max_pixels": 12845056,
+                "patch_size": 14,
+                "temporal_patch_size": 2,
+                "merge_size": 2,
+                "image_mean": [0.48145466, 0.4578275, 0.40821073],
+                "image_std": [0.26862954, 0.26130258, 0.27577711],
+                "do_resize": True,
+                "do_normalize": True,
+            },
+            indent=1,
+        )
+    )
     return out
 
 
-async def one_level(model: Path, env: str, episodes: int, concurrency: int, prefix: bool) -> dict[str, float]:
+async def one_level(
+    model: Path, env: str, episodes: int, concurrency: int, prefix: bool
+) -> dict[str, float]:
     from agent_runtime.envs import episode_ids, resolve_env
     from agent_runtime.episode import EpisodeConfig
     from agent_runtime.policies.vllm_backend import VLLMPolicy
     from agent_runtime.runner import RunConfig, run_episodes
 
     info = resolve_env(env)
-    policy = VLLMPolicy(str(model), mode="inproc", enable_prefix_caching=prefix, max_model_len=16384)
+    policy = VLLMPolicy(
+        str(model), mode="inproc", enable_prefix_caching=prefix, max_model_len=16384
+    )
     await policy._ensure()  # engine start is not part of the figure
     with tempfile.TemporaryDirectory() as tmp:
         config = RunConfig(
-            env=info.env_id, episode_ids=episode_ids(info, episodes), out_dir=Path(tmp),
-            episode=EpisodeConfig(schema="constrained", max_text_length=200, max_tokens=1024,
-                                  prompt_family=info.prompt_family),
-            concurrency=concurrency, description={"policy": "vllm"},
+            env=info.env_id,
+            episode_ids=episode_ids(info, episodes),
+            out_dir=Path(tmp),
+            episode=EpisodeConfig(
+                schema="constrained",
+                max_text_length=200,
+                max_tokens=1024,
+                prompt_family=info.prompt_family,
+            ),
+            concurrency=concurrency,
+            description={"policy": "vllm"},
         )
         start = time.perf_counter()
         outcome = await run_episodes(config, policy)
@@ -107,8 +163,13 @@ async def one_level(model: Path, env: str, episodes: int, concurrency: int, pref
     tokens = sum(r.usage.completion_tokens for r in outcome.records)
     prompt = sum(r.usage.prompt_tokens for r in outcome.records)
     cached = sum(r.usage.cached_tokens for r in outcome.records)
-    return {"decisions_s": decisions / wall, "tokens_s": tokens / wall, "wall": wall,
-            "cached": cached / prompt if prompt else 0.0, "parse_errors": outcome.summary["parse_errors"]}
+    return {
+        "decisions_s": decisions / wall,
+        "tokens_s": tokens / wall,
+        "wall": wall,
+        "cached": cached / prompt if prompt else 0.0,
+        "parse_errors": outcome.summary["parse_errors"],
+    }
 
 
 def main() -> None:
@@ -123,15 +184,23 @@ def main() -> None:
     if not (model / "config.json").exists():
         t = time.perf_counter()
         build_model(args.arch, model)
-        print(f"built a random-weight {args.arch} model in {time.perf_counter() - t:.0f} s at {model}")
-    print(f"{'prefix cache':>12} {'concurrency':>11} {'decisions/s':>11} {'tokens/s':>9} {'x serial':>8} {'cached':>7} {'parse err':>9}")
+        print(
+            f"built a random-weight {args.arch} model in {time.perf_counter() - t:.0f} s at {model}"
+        )
+    print(
+        f"{'prefix cache':>12} {'concurrency':>11} {'decisions/s':>11} {'tokens/s':>9} {'x serial':>8} {'cached':>7} {'parse err':>9}"
+    )
     for prefix in (True, False):
         serial = None
         for c in args.levels:
-            r = asyncio.run(one_level(model, args.env, max(c, min(args.episodes, 4 * c)), c, prefix))
+            r = asyncio.run(
+                one_level(model, args.env, max(c, min(args.episodes, 4 * c)), c, prefix)
+            )
             serial = serial or r["decisions_s"]
-            print(f"{'on' if prefix else 'off':>12} {c:>11} {r['decisions_s']:>11.2f} {r['tokens_s']:>9.1f} "
-                  f"{r['decisions_s'] / serial:>8.1f} {100 * r['cached']:>6.1f}% {r['parse_errors']:>9}")
+            print(
+                f"{'on' if prefix else 'off':>12} {c:>11} {r['decisions_s']:>11.2f} {r['tokens_s']:>9.1f} "
+                f"{r['decisions_s'] / serial:>8.1f} {100 * r['cached']:>6.1f}% {r['parse_errors']:>9}"
+            )
     if args.model_dir is None:
         shutil.rmtree(model.parent, ignore_errors=True)
 

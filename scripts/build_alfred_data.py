@@ -18,16 +18,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from datafile import write_or_check
+
+from agent_runtime.envs import ALFRED_SPLITS
+
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "adapters" / "eb_alfred" / "data" / "alfred.json"
-SPLITS = (
-    "base",
-    "common_sense",
-    "complex_instruction",
-    "spatial",
-    "visual_appearance",
-    "long_horizon",
-)
+SPLITS = ALFRED_SPLITS
 
 # EmbodiedBench ALF/utils.py: alfred_objs, alfred_pick_obj, alfred_open_obj, alfred_toggle_obj,
 # alfred_slice_obj, in the harness's order (ENV_REFERENCE §2.1). These lists define action ids.
@@ -183,14 +180,7 @@ def main() -> int:
     ap.add_argument("--shared", type=Path, default=ROOT.parent / "shared" / "data")
     ap.add_argument("--check", action="store_true")
     args = ap.parse_args()
-    text = render(build(args.shared))
-    if args.check:
-        same = OUT.exists() and OUT.read_text(encoding="utf-8") == text
-        print("up to date" if same else f"{OUT} is stale; rerun without --check")
-        return 0 if same else 1
-    OUT.write_text(text, encoding="utf-8")
-    print(f"wrote {OUT} ({len(text):,} bytes)")
-    return 0
+    return write_or_check(OUT, render(build(args.shared)), args.check)
 
 
 if __name__ == "__main__":

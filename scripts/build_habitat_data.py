@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from datafile import write_or_check
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "adapters" / "eb_habitat" / "data" / "habitat.json"
@@ -226,14 +227,7 @@ def main() -> int:
     ap.add_argument("--shared", type=Path, default=ROOT.parent / "shared" / "data")
     ap.add_argument("--check", action="store_true")
     args = ap.parse_args()
-    text = render(build(args.shared))
-    if args.check:
-        same = OUT.exists() and OUT.read_text(encoding="utf-8") == text
-        print("up to date" if same else f"{OUT} is stale; rerun without --check")
-        return 0 if same else 1
-    OUT.write_text(text, encoding="utf-8")
-    print(f"wrote {OUT} ({len(text)} bytes)")
-    return 0
+    return write_or_check(OUT, render(build(args.shared)), args.check)
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ from adapters.eb_alfred.expert import expert_plan
 from adapters.eb_alfred.goals import goal_conditions
 from adapters.eb_alfred.scene import build_scene
 from adapters.eb_alfred.sim import KNIVES, AlfredOptions, AlfredSim, AlfState
-from agent_runtime.envs import ALFRED_SPLITS
+from agent_runtime.envs import ALFRED_SPLITS, parse_episode_id
 
 SPLITS = ALFRED_SPLITS
 MAX_EPISODE_STEPS = 30  # EBAlfEnv._max_episode_steps
@@ -77,12 +77,7 @@ class AlfredEnv(gym.Env[dict[str, str], np.int64]):
         super().reset(seed=seed)
         options = options or {}
         if "episode_id" in options:
-            split, _, index_text = str(options["episode_id"]).partition("/")
-            if split not in SPLITS or not index_text.isdigit():
-                raise ValueError(
-                    f"episode id must be '<split>/<index>' with split in {', '.join(SPLITS)}"
-                )
-            index = int(index_text)
+            split, index = parse_episode_id(options["episode_id"], SPLITS)
         else:
             split = str(options.get("split", self.split))
             index = int(options.get("index", self.np_random.integers(50)))

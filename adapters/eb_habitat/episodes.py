@@ -17,6 +17,7 @@ from adapters.eb_habitat.data import HabitatData
 from adapters.eb_habitat.goals import substitute
 from adapters.eb_habitat.sim import HabState
 from agent_runtime.envs import HABITAT_SPLITS
+from agent_runtime.envs import parse_episode_id as split_episode_id
 
 SPLITS = HABITAT_SPLITS
 EPISODES_PER_SPLIT = 50
@@ -167,10 +168,4 @@ def _add_clutter(state: HabState, data: HabitatData, rng: random.Random, exclude
 
 
 def parse_episode_id(episode_id: str) -> tuple[str, int]:
-    split, _, index = episode_id.partition("/")
-    if split not in SPLITS or not index.isdigit():
-        raise ValueError(
-            f"episode id must be '<split>/<index>' with split in {', '.join(SPLITS)}; "
-            f"got {episode_id!r}"
-        )
-    return split, int(index)
+    return split_episode_id(episode_id, SPLITS)
