@@ -139,6 +139,10 @@ def run_parser() -> argparse.ArgumentParser:
 def _policy_options(
     args: argparse.Namespace, env_id: str, out: Path | None = None
 ) -> dict[str, Any]:
+    if args.policy == "llamacpp":
+        if not args.model:
+            raise ConfigError("--policy llamacpp needs --model GGUF_PATH_OR_NAME (e.g. smollm2)")
+        return {"model": args.model}
     if args.policy == "vllm":
         if not args.model:
             raise ConfigError("--policy vllm needs --model PATH_OR_NAME (e.g. smollm2)")
@@ -274,9 +278,10 @@ def format_summary(summary: dict[str, Any], run: Run | None = None) -> str:
 
 
 async def _run(args: argparse.Namespace) -> int:
+    local_engine = args.policy in ("vllm", "llamacpp")
     if args.schema is None:
-        args.schema = "constrained" if args.policy == "vllm" else "generic"
-    if args.max_text_length is None and args.policy == "vllm":
+        args.schema = "constrained" if local_engine else "generic"
+    if args.max_text_length is None and local_engine:
         args.max_text_length = 200
     info = resolve_env(args.env)
     if args.episodes < 1:

@@ -22,6 +22,7 @@ REGISTRY: dict[str, str] = {
     "openai": "agent_runtime.policies.openai_compat:OpenAIPolicy",
     "replay": "agent_runtime.policies.replay:ReplayPolicy",
     "vllm": "agent_runtime.policies.vllm_backend:VLLMPolicy",
+    "llamacpp": "agent_runtime.policies.llamacpp:LlamaCppPolicy",
 }
 
 
@@ -43,7 +44,7 @@ def make_policy(spec: str, inject_failures: float = 0.0, **options: Any) -> Poli
     factory = getattr(importlib.import_module(module_name), attr)
     if name == "replay":
         policy: Policy = factory(arg)
-    elif name in ("openai", "vllm"):
+    elif name in ("openai", "vllm", "llamacpp"):
         policy = factory(**options)
     else:
         policy = factory()
