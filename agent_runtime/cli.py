@@ -18,7 +18,7 @@ from typing import Any
 from agent_runtime.actions import ActionSpace
 from agent_runtime.envs import episode_ids, known_names, make_env, resolve_env
 from agent_runtime.episode import EpisodeConfig
-from agent_runtime.errors import AgentRuntimeError, ConfigError
+from agent_runtime.errors import AgentRuntimeError, ConfigError, MissingDependency
 from agent_runtime.parsing import NAME_POLICIES
 from agent_runtime.policies import make_policy, registered
 from agent_runtime.prompting import EBPromptBuilder, HistoryEntry, PromptOptions
@@ -450,3 +450,14 @@ def prompt_main(argv: list[str] | None = None) -> int:
     except AgentRuntimeError as exc:
         print(f"agent-prompt: error: {exc}", file=sys.stderr)
         return 2
+
+
+def serve_main(argv: list[str] | None = None) -> int:
+    """`agent-serve`: the HTTP layer lives in server.py and needs the `server` extra."""
+    try:
+        import server
+    except MissingDependency as exc:
+        print(f"agent-serve: error: {exc}", file=sys.stderr)
+        return 2
+    result: int = server.main(argv)
+    return result
