@@ -25,6 +25,9 @@ class FakeLlama:
         self.calls = []
         FakeLlama.instances.append(self)
 
+    def tokenize(self, data, add_bos=True):
+        return list(data)
+
     def create_chat_completion(self, **kwargs):
         self.calls.append(kwargs)
         return {
@@ -53,6 +56,13 @@ def test_requests_use_json_object_with_schema_and_one_thread(monkeypatch, tmp_pa
     assert call["response_format"] == {"type": "json_object", "schema": schema}
     assert call["messages"] == [{"role": "user", "content": "ab"}] and call["max_tokens"] == 50
     assert json.loads(gen.text) == {"answer": "alpha"} and gen.usage.completion_tokens == 3
+    assert gen.usage.cached_tokens == 0
+    again = asyncio.run(
+        policy.generate(
+            GenerationRequest([{"role": "user", "content": "abc"}], schema, max_tokens=50)
+        )
+    )
+    assert again.usage.cached_tokens == 2  # "ab" is shared with the previous request
 
 
 @pytest.mark.skipif(

@@ -25,6 +25,7 @@ class LlamaCppPolicy:
         self.n_ctx, self.n_threads, self.seed = n_ctx, n_threads, seed
         self._llm: Any = None
         self._lock = asyncio.Lock()
+        self._previous: list[int] = []  # token ids of the previous request's messages
         self.name = f"llamacpp({model})"
 
     def _load(self) -> Any:
@@ -55,6 +56,17 @@ class LlamaCppPolicy:
         if request.response_schema is not None:
             kwargs["response_format"] = {"type": "json_object", "schema": request.response_schema}
         result: dict[str, Any] = self._llm.create_chat_completion(**kwargs)
+        # llama.cpp keeps the evaluated tokens and reuses their common prefix with the next
+        # request; it does not report it, so count it from token ids of the message texts.
+        text = "\n".join(str(m["content"]) for m in chat)
+        ids = list(self._llm.tokenize(text.encode("utf-8"), add_bos=False))
+        shared = 0
+        for a, b in zip(ids, self._previous, strict=False):
+            if a != b:
+                break
+            shared += 1
+        self._previous = ids
+        result["_shared_prefix_tokens"] = shared
         return result
 
     async def generate(self, request: GenerationRequest) -> Generation:
@@ -73,7 +85,9 @@ class LlamaCppPolicy:
         return Generation(
             text=str(out["choices"][0]["message"].get("content") or ""),
             usage=Usage(
-                int(usage.get("prompt_tokens", 0)), int(usage.get("completion_tokens", 0)), 0
+                int(usage.get("prompt_tokens", 0)),
+                int(usage.get("completion_tokens", 0)),
+                int(out.get("_shared_prefix_tokens", 0)),
             ),
         )
 
