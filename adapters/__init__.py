@@ -12,11 +12,15 @@ _ENVS = {
     "EB-Habitat-Real-v0": "adapters.eb_habitat.real:RealHabitatEnv",
     "EB-Alfred-v0": "adapters.eb_alfred.env:AlfredEnv",
     "EB-Alfred-Real-v0": "adapters.eb_alfred.real:RealAlfredEnv",
+    "VAB-OmniGibson-v0": "adapters.vab_omnigibson.env:OmniGibsonEnv",
+    "VAB-Minecraft-v0": "adapters.vab_minecraft.env:MinecraftEnv",
+    "VAB-OmniGibson-Real-v0": "adapters.vab_real:RealOmniGibsonEnv",
+    "VAB-Minecraft-Real-v0": "adapters.vab_real:RealMinecraftEnv",
 }
 
 for _env_id, _entry in _ENVS.items():
     if _env_id not in gymnasium.registry:
-        # The env enforces EmbodiedBench's 30-step / 10-invalid limits itself.
+        # Each env enforces its benchmark's limits itself (EB: 30 steps / 10 invalid; VAB: rounds).
         gymnasium.register(id=_env_id, entry_point=_entry, disable_env_checker=True)
 
 REGISTERED_IDS = tuple(_ENVS)

@@ -90,7 +90,12 @@ def run_parser() -> argparse.ArgumentParser:
     ap.add_argument("--timeout", type=float, default=120.0, help="per-request timeout, seconds")
     ap.add_argument("--max-retries", type=int, default=3)
     ap.add_argument("--temperature", type=float, default=0.0)
-    ap.add_argument("--max-tokens", type=int, default=2048)
+    ap.add_argument(
+        "--max-tokens",
+        type=int,
+        default=None,
+        help="completion limit (default 2048; 512 for VisualAgentBench, as its openai-chat agent)",
+    )
     ap.add_argument(
         "--schema",
         choices=("generic", "constrained", "none"),
@@ -269,6 +274,11 @@ def format_summary(summary: dict[str, Any], run: Run | None = None) -> str:
         f"empty plans {summary['empty_plans']}, "
         f"invalid action ratio {summary['invalid_action_ratio']:.3f}",
     ]
+    if "average_reward" in summary:
+        statuses = ", ".join(f"{k} {v}" for k, v in summary.get("sample_status", {}).items())
+        lines.append(
+            f"VAB average_reward {summary['average_reward']:.3f}; sample status: {statuses}"
+        )
     if summary.get("episode_errors"):
         lines.append(
             "episodes that ended on a policy error (see errors.jsonl; --resume retries them): "
@@ -284,6 +294,13 @@ async def _run(args: argparse.Namespace) -> int:
     if args.max_text_length is None and local_engine:
         args.max_text_length = 200
     info = resolve_env(args.env)
+    if args.max_tokens is None:
+        args.max_tokens = 512 if info.format == "vab-call" else 2048
+    if info.format == "vab-call" and args.policy.startswith(("http://", "https://")):
+        raise ConfigError(
+            "remote /act sessions speak EmbodiedBench plans; for a VisualAgentBench env point "
+            "--policy openai --base-url http://HOST:PORT/v1 at the server's OpenAI endpoint"
+        )
     if args.episodes < 1:
         raise ConfigError("--episodes must be >= 1")
     if args.resume and args.out is None:

@@ -32,6 +32,9 @@ class EnvInfo:
     prompt_family: str
     splits: tuple[str, ...]
     episodes_per_split: int
+    # "json-plan" (EmbodiedBench: a JSON plan of action ids per call) or "vab-call"
+    # (VisualAgentBench: one python-style call per chat turn).
+    format: str = "json-plan"
 
 
 ALFRED_SPLITS = (
@@ -51,7 +54,24 @@ ENVS: dict[str, EnvInfo] = {
 }
 ENVS["EB-Alfred-v0"] = EnvInfo("EB-Alfred-v0", "adapters", "eb_alfred", ALFRED_SPLITS, 50)
 ENVS["EB-Alfred-Real-v0"] = EnvInfo("EB-Alfred-Real-v0", "adapters", "eb_alfred", ALFRED_SPLITS, 50)
+# VisualAgentBench: one test set each (OGS/task/tasks.txt: 181; formated_tasks_v1.3.json: 116).
+ENVS["VAB-OmniGibson-v0"] = EnvInfo(
+    "VAB-OmniGibson-v0", "adapters", "vab_omnigibson", ("test",), 181, "vab-call"
+)
+ENVS["VAB-Minecraft-v0"] = EnvInfo(
+    "VAB-Minecraft-v0", "adapters", "vab_minecraft", ("test",), 116, "vab-call"
+)
+ENVS["VAB-OmniGibson-Real-v0"] = EnvInfo(
+    "VAB-OmniGibson-Real-v0", "adapters", "vab_omnigibson", ("test",), 181, "vab-call"
+)
+ENVS["VAB-Minecraft-Real-v0"] = EnvInfo(
+    "VAB-Minecraft-Real-v0", "adapters", "vab_minecraft", ("test",), 116, "vab-call"
+)
 ALIASES: dict[str, str] = {
+    "omnigibson": "VAB-OmniGibson-v0",
+    "minecraft": "VAB-Minecraft-v0",
+    "omnigibson-real": "VAB-OmniGibson-Real-v0",
+    "minecraft-real": "VAB-Minecraft-Real-v0",
     "habitat": "EB-Habitat-v0",
     "habitat-real": "EB-Habitat-Real-v0",
     "alfred": "EB-Alfred-v0",
@@ -89,6 +109,10 @@ def parse_episode_id(episode_id: str, splits: tuple[str, ...]) -> tuple[str, int
 
 def episode_ids(info: EnvInfo, count: int, split: str = "all") -> list[str]:
     """`<split>/<index>` ids; with split 'all', splits take turns so every split is covered."""
+    if info.format == "vab-call" and count > info.episodes_per_split:
+        raise ConfigError(
+            f"{info.env_id} has {info.episodes_per_split} test episodes; got --episodes {count}"
+        )
     if split == "all":
         splits = info.splits
         return [f"{splits[i % len(splits)]}/{i // len(splits)}" for i in range(count)]

@@ -9,7 +9,14 @@ AgentRuntimeError
 ├── PlanParseError              model text is not a usable plan (returned, never raised by parse)
 │   ├── MalformedOutput         not JSON / not the plan shape
 │   ├── EmptyPlan               the plan list is empty
-│   └── InvalidAction           first action id out of range, wrong type, or name mismatch
+│   ├── InvalidAction           first action id out of range, wrong type, or name mismatch
+│   └── CallError               a VAB call the harness rejects (feedback = its message)
+│       ├── MissingAction       no ACTION in the reply
+│       ├── MalformedCall       not `func(args)`
+│       ├── UnknownFunction     not one of the environment's functions
+│       ├── WrongArity          wrong number of arguments
+│       ├── BadArgument         an argument of the wrong type or value
+│       └── RejectedPrompt      a Minecraft `execute` prompt the harness's examiner refuses
 ├── BackendError                a model backend failed after its retries
 │   └── BackendTimeout          ... by timing out
 └── ResultsError                a results directory cannot be resumed or written
@@ -94,6 +101,41 @@ class InvalidAction(PlanParseError):
     """The first action is unusable: id out of range, non-integer, or a rejected name."""
 
     kind = "invalid_action"
+
+
+class CallError(PlanParseError):
+    """A VisualAgentBench reply whose call the harness rejects; `feedback` is the harness's own
+    message, which the environment shows the model on the next turn."""
+
+    kind = "call_error"
+
+    def __init__(self, feedback: str, raw_text: str = "") -> None:
+        super().__init__(feedback, raw_text)
+        self.feedback = feedback
+
+
+class MissingAction(CallError):
+    kind = "missing_action"
+
+
+class MalformedCall(CallError):
+    kind = "malformed_call"
+
+
+class UnknownFunction(CallError):
+    kind = "unknown_function"
+
+
+class WrongArity(CallError):
+    kind = "wrong_arity"
+
+
+class BadArgument(CallError):
+    kind = "bad_argument"
+
+
+class RejectedPrompt(CallError):
+    kind = "rejected_prompt"
 
 
 class BackendError(AgentRuntimeError):

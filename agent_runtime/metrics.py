@@ -63,6 +63,15 @@ def summarize(
     invalid = sum(r.num_invalid_actions for r in records)
     with_failures = [r for r in records if r.failed_actions]
     n = len(records)
+    vab = [r.vab_reward for r in records if r.vab_reward is not None]
+    extra: dict[str, Any] = {}
+    if vab:
+        extra["average_reward"] = sum(vab) / len(vab)
+        statuses: dict[str, int] = {}
+        for r in records:
+            if r.sample_status:
+                statuses[r.sample_status] = statuses.get(r.sample_status, 0) + 1
+        extra["sample_status"] = dict(sorted(statuses.items()))
     return {
         "env": env,
         "policy": policy,
@@ -91,6 +100,7 @@ def summarize(
         "usage": _usage(records),
         "episode_errors": errors,
         "wall_seconds": wall_seconds,
+        **extra,
     }
 
 

@@ -76,3 +76,9 @@ class EpisodeRecord(BaseModel):
     usage: UsageRecord = Field(default_factory=UsageRecord)
     # Success flag of each executed action, in order (the input of the error-persistence metrics).
     action_outcomes: list[bool] = Field(default_factory=list)
+    # VisualAgentBench: the harness's sample status and rewards, and this sample's term of its
+    # `average_reward` (OG/task.py, MC/task.py::calculate_overall).
+    sample_status: str | None = None
+    initial_reward: float | None = None
+    final_reward: float | None = None
+    vab_reward: float | None = None

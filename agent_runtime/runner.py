@@ -61,8 +61,13 @@ async def run_episodes(
     async def one(episode_id: str) -> None:
         async with gate:
             env = make_env(info.env_id, **config.env_kwargs)
+            runner = run_episode
+            if info.format == "vab-call":
+                from agent_runtime.vab.episode import run_vab_episode
+
+                runner = run_vab_episode
             try:
-                result = await run_episode(
+                result = await runner(
                     env,
                     policy,
                     episode_id,

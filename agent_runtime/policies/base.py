@@ -34,6 +34,12 @@ class PolicyContext:
     # The current observation, for policies that forward it (the remote-server policy).
     image_url: str | None = None
     observation_text: str | None = None
+    # VisualAgentBench episodes (one call per turn): which function set, the expert's next call,
+    # and the names the episode knows (objects, rooms, items) for scripted policies.
+    vab_env: str | None = None
+    expert_action: Callable[[], str] | None = None
+    known: dict[str, list[str]] = field(default_factory=dict)
+    previous_calls: tuple[str, ...] = ()
 
     def rng(self, salt: str = "") -> random.Random:
         """A generator fixed by (seed, episode, call, salt): same draws at any concurrency."""
@@ -49,6 +55,9 @@ class GenerationRequest:
     temperature: float = 0.0
     max_tokens: int = 2048
     context: PolicyContext | None = None
+    # A regular expression the reply must match (VAB's constrained decoding); backends that
+    # support it (vLLM) enforce it, others ignore it.
+    response_regex: str | None = None
 
 
 @dataclass

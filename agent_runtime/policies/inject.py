@@ -16,7 +16,13 @@ from agent_runtime.actions import ActionSpace
 from agent_runtime.errors import ConfigError
 from agent_runtime.parsing import parse_plan
 from agent_runtime.plan_text import plan_text
-from agent_runtime.policies.base import Generation, GenerationRequest, Policy, require_context
+from agent_runtime.policies.base import (
+    Generation,
+    GenerationRequest,
+    Policy,
+    PolicyContext,
+    require_context,
+)
 
 # Action-name prefixes of EB-Habitat ('navigate to the', 'place at the') and EB-ALFRED
 # ('find a', 'put down the object in hand', 'turn on the', 'slice the').
@@ -90,6 +96,8 @@ class InjectPolicy:
         rng = ctx.rng("inject")
         if rng.random() >= self.rate:
             return gen
+        if ctx.vab_env is not None:
+            return _inject_call(gen, ctx.vab_env, ctx, rng)
         parsed = parse_plan(gen.text, ctx.actions)
         if parsed.plan is None:
             return gen
@@ -121,3 +129,31 @@ class InjectPolicy:
 
     async def aclose(self) -> None:
         await self.inner.aclose()
+
+
+def _inject_call(gen: Generation, env: str, ctx: PolicyContext, rng: random.Random) -> Generation:
+    """VAB: replace the reply's single call by a taxonomy candidate, keeping its other parts."""
+    from agent_runtime.vab.calls import parse_action, postprocess_reply
+    from agent_runtime.vab.scripted import call_candidates, reply_text
+
+    reply = postprocess_reply(gen.text, env)
+    parsed = parse_action(reply, env)
+    if not parsed.ok:
+        return gen
+    previous = ctx.previous_calls[-1] if ctx.previous_calls else None
+    options = call_candidates(env, parsed, ctx.known, previous, rng)
+    if not options:
+        return gen
+    kind = rng.choice(sorted({o.kind for o in options}))
+    chosen = rng.choice([o for o in options if o.kind == kind])
+    observation = reply.split("OBSERVATION:", 1)[-1].split("THOUGHT:", 1)[0].strip()
+    thought = reply.split("THOUGHT:", 1)[-1].split("ACTION:", 1)[0].strip()
+    meta = dict(gen.metadata)
+    meta["injected"] = {
+        "kind": chosen.kind,
+        "index": 0,
+        "original": chosen.original,
+        "replacement": chosen.replacement,
+    }
+    text = reply_text(chosen.replacement, observation or "-", thought or "-")
+    return Generation(text=text, usage=gen.usage, metadata=meta)

@@ -60,6 +60,10 @@ class OpenAIPolicy:
                 "type": "json_schema",
                 "json_schema": {"name": request.schema_name, "schema": request.response_schema},
             }
+        if self.send_schema and request.response_regex is not None:
+            # vLLM's OpenAI server (>= 0.11) takes the regex as `structured_outputs`; only sent
+            # for `--schema constrained`, since other servers reject the field.
+            body["structured_outputs"] = {"regex": request.response_regex}
         return body
 
     async def generate(self, request: GenerationRequest) -> Generation:

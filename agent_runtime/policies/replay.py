@@ -1,4 +1,5 @@
-"""`replay:FILE`: replays recorded action names; FILE is JSON `{episode_id: [action names]}`.
+"""`replay:FILE`: replays recorded action names; FILE is JSON `{episode_id: [action names]}`
+(for VisualAgentBench envs: `{episode_id: [call strings]}`, one per turn).
 
 Each call emits the not-yet-executed remainder (the history says how many ran), so every
 recorded action is executed in order even when one fails; then an empty plan ends the episode.
@@ -34,6 +35,8 @@ class ReplayPolicy:
         ctx = require_context(request, self.name)
         names = self.trajectories.get(ctx.episode_id, [])
         remaining = names[len(ctx.history) :]
+        if ctx.vab_env is not None:
+            return Generation(text=_vab_next(ctx.vab_env, remaining))
         ids = []
         for name in remaining:
             action_id = ctx.actions.id_of(name)
@@ -47,3 +50,14 @@ class ReplayPolicy:
 
     async def aclose(self) -> None:
         return None
+
+
+def _vab_next(env: str, remaining: list[str]) -> str:
+    """VAB replays one recorded call per turn; past the end it ends the episode the harness's
+    way (`done()` in OmniGibson, an `execute` with `terminate` in Minecraft)."""
+    from agent_runtime.vab.scripted import reply_text
+
+    if remaining:
+        return reply_text(remaining[0], "replay", "replay")
+    end = "done()" if env == "omnigibson" else 'execute("terminate")'
+    return reply_text(end, "replay", "the recorded trajectory is over")

@@ -266,11 +266,7 @@ class VLLMPolicy:
         params = SamplingParams(
             temperature=request.temperature,
             max_tokens=request.max_tokens,
-            structured_outputs=StructuredOutputsParams(
-                json=request.response_schema, disable_any_whitespace=True
-            )
-            if request.response_schema is not None
-            else None,
+            structured_outputs=_structured(request, StructuredOutputsParams),
         )
         final = None
         try:
@@ -295,3 +291,12 @@ class VLLMPolicy:
             "model": self.model_name,
             "constrained_verified": self.constrained_verified,
         }
+
+
+def _structured(request: GenerationRequest, params: Any) -> Any:
+    """The JSON schema (EmbodiedBench) or reply regex (VisualAgentBench) as vLLM params."""
+    if request.response_schema is not None:
+        return params(json=request.response_schema, disable_any_whitespace=True)
+    if request.response_regex is not None:
+        return params(regex=request.response_regex)
+    return None

@@ -1,0 +1,1 @@
+"""VisualAgentBench (VAB-OmniGibson, VAB-Minecraft): the one-call-per-turn chat format."""

@@ -1,0 +1,294 @@
+"""The VisualAgentBench episode loop (ENV_REFERENCE §4.1, §5.6, §6.6), async, with step records.
+
+Each round: build the chat (system prompt, earlier turns with their images omitted, the newest
+turn), generate, post-process the reply as the harness's task side does, and hand it to the
+environment, which extracts and executes the single call and says how the round ended. A reply
+the harness cannot execute is not special here: the environment answers it with the harness's
+own message, the round is used up and the next turn shows the feedback, exactly as in VAB. It is
+still recorded as an invalid output with its typed error kind.
+
+The environment owns the episode's end (success, `done()`, the stagnation rules, 100 rounds);
+this loop also stops after `max_rounds` as a guard against an environment that never ends.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium
+
+from agent_runtime.actions import ActionSpace
+from agent_runtime.episode import EpisodeConfig, EpisodeResult
+from agent_runtime.errors import AgentRuntimeError
+from agent_runtime.policies.base import GenerationRequest, Policy, PolicyContext
+from agent_runtime.prompting import HistoryEntry
+from agent_runtime.records import EpisodeRecord, StepRecord, Timings, UsageRecord
+from agent_runtime.vab.calls import function_names, parse_action, postprocess_reply
+from agent_runtime.vab.grammar import reply_regex
+from agent_runtime.vab.prompting import VABPromptBuilder, VABTurn, messages_sha256
+
+MAX_ROUNDS = 100  # OG/container.py and MC/container.py: --max_round 100
+# The harness's done messages (OGS/utils/server.py, MCS/agent/server.py) -> our stop reasons.
+STOP_REASONS = {
+    "task completed successfully": "success",
+    "task failed": "task_failed",
+    "task limit reached": "task_limit_reached",
+    "agent invalid action": "agent_invalid_action",
+    "task error": "task_error",
+}
+# src/typings SampleStatus of each done message (OG/container.py::execute).
+SAMPLE_STATUS = {
+    "task completed successfully": "completed",
+    "task failed": "completed",
+    "task limit reached": "task limit reached",
+    "agent invalid action": "agent invalid action",
+    "task error": "task error",
+}
+MALFORMED_KINDS = ("missing_action", "malformed_call")
+
+
+@dataclass
+class _State:
+    episode_id: str
+    turns: list[VABTurn] = field(default_factory=list)
+    history: list[HistoryEntry] = field(default_factory=list)
+    steps: list[StepRecord] = field(default_factory=list)
+    outcomes: list[bool] = field(default_factory=list)
+    invalid_outputs: int = 0
+    malformed: int = 0
+    failed: int = 0
+    injected: int = 0
+    success: bool = False
+    reward: float = 0.0
+    initial_reward: float = 0.0
+    stop: str = ""
+    done_message: str = ""
+    error: str | None = None
+    usage: UsageRecord = field(default_factory=UsageRecord)
+
+
+def _thought(reply: str) -> str | None:
+    if "THOUGHT:" not in reply:
+        return None
+    return reply.split("THOUGHT:", 1)[1].split("ACTION:", 1)[0].strip() or None
+
+
+def vab_reward(env: str, success: bool, initial: float, final: float) -> float:
+    """One sample's term of VAB's `average_reward`."""
+    if success:
+        return 1.0
+    if env == "omnigibson":  # OG/task.py: progress relative to the initial potential
+        return max(0.0, (final - initial) / (1.0 - initial)) if initial < 1.0 else 0.0
+    return max(0.0, final)  # MC/task.py
+
+
+class VABEpisodeRunner:
+    def __init__(
+        self,
+        env: gymnasium.Env[Any, Any],
+        policy: Policy,
+        config: EpisodeConfig,
+        seed: int = 0,
+        env_name: str = "",
+        max_rounds: int = MAX_ROUNDS,
+    ) -> None:
+        self.env = env
+        self.policy = policy
+        self.config = config
+        self.seed = seed
+        self.env_name = env_name
+        self.max_rounds = max_rounds
+
+    async def run(self, episode_id: str) -> EpisodeResult:
+        started = time.perf_counter()
+        obs, info = await asyncio.to_thread(
+            self.env.reset, seed=self.seed, options={"episode_id": episode_id}
+        )
+        self.vab_env = str(info["functions"])
+        self.functions = function_names(self.vab_env)
+        self.actions = ActionSpace.of(self.functions)
+        self.instruction = str(info["instruction"])
+        self.known: dict[str, list[str]] = {
+            k: [str(x) for x in info[k]] for k in ("objects", "rooms", "items") if k in info
+        }
+        self.builder = VABPromptBuilder(self.vab_env)
+        self.regex = (
+            reply_regex(
+                self.vab_env,
+                self.known.get("objects"),
+                self.known.get("rooms"),
+                self.known.get("items"),
+            )
+            if self.config.schema == "constrained"
+            else None
+        )
+        split = str(info.get("group") or info.get("activity") or info.get("split") or "test")
+        st = _State(episode_id, initial_reward=float(info.get("reward", 0.0)))
+        st.reward = st.initial_reward
+        while not st.stop:
+            if len(st.turns) >= self.max_rounds:
+                st.stop, st.done_message = "task_limit_reached", "task limit reached"
+                break
+            obs = await self._round(st, obs)
+        end = getattr(self.policy, "end_episode", None)
+        if end is not None:
+            try:
+                await end(episode_id)
+            except AgentRuntimeError:
+                pass
+        return EpisodeResult(self._record(st, split, started), st.steps, st.error)
+
+    async def _round(self, st: _State, obs: Any) -> Any:
+        text = str(obs["text"])
+        image = obs.get("image_url") if isinstance(obs, dict) else None
+        scene = obs.get("scene") if isinstance(obs, dict) else None
+        render_start = time.perf_counter()
+        messages = self.builder.messages(st.turns, text, image, scene)
+        digest = messages_sha256(messages)
+        render_s = time.perf_counter() - render_start
+        ctx = PolicyContext(
+            st.episode_id,
+            self.instruction,
+            self.actions,
+            tuple(st.history),
+            len(st.turns),
+            image is None,
+            None,
+            self.seed,
+            image_url=image,
+            observation_text=scene or "",
+            vab_env=self.vab_env,
+            expert_action=getattr(self.env.unwrapped, "expert_action", None),
+            known=self.known,
+            previous_calls=tuple(str(s.action_name) for s in st.steps if s.action_name),
+        )
+        request = GenerationRequest(
+            messages,
+            None,
+            temperature=self.config.temperature,
+            max_tokens=self.config.max_tokens,
+            context=ctx,
+            response_regex=self.regex,
+        )
+        start = time.perf_counter()
+        try:
+            gen = await self.policy.generate(request)
+        except AgentRuntimeError as exc:
+            st.error = f"{type(exc).__name__}: {exc}"
+            st.stop = "policy_error"
+            st.steps.append(
+                StepRecord(
+                    episode_id=st.episode_id,
+                    planner_step=len(st.turns),
+                    status="policy_error",
+                    prompt_sha256=digest,
+                    parse_error=st.error,
+                    timings=Timings(model_s=time.perf_counter() - start),
+                )
+            )
+            return obs
+        model_s = time.perf_counter() - start
+        if gen.usage is not None:
+            st.usage.prompt_tokens += gen.usage.prompt_tokens
+            st.usage.completion_tokens += gen.usage.completion_tokens
+            st.usage.cached_tokens += gen.usage.cached_tokens
+        parse_start = time.perf_counter()
+        reply = postprocess_reply(gen.text, self.vab_env)
+        parsed = parse_action(reply, self.vab_env)
+        runtime_s = render_s + time.perf_counter() - parse_start
+        env_start = time.perf_counter()
+        new_obs, reward, terminated, truncated, step_info = await asyncio.to_thread(
+            self.env.step, reply
+        )
+        env_s = time.perf_counter() - env_start
+        ok = bool(step_info.get("action_success", False))
+        feedback = str(step_info.get("feedback", ""))
+        error = parsed.exception()
+        injected = gen.metadata.get("injected")
+        st.injected += bool(injected)
+        if error is not None:
+            st.invalid_outputs += 1
+            st.malformed += error.kind in MALFORMED_KINDS
+        action_id = self.functions.index(parsed.name) if parsed.name in self.functions else -1
+        st.steps.append(
+            StepRecord(
+                episode_id=st.episode_id,
+                planner_step=len(st.turns),
+                plan_index=0,
+                env_step=len(st.turns),
+                status="invalid_output" if error is not None else "ok",
+                prompt_sha256=digest,
+                model_text=gen.text,
+                reasoning=_thought(reply),
+                parse_error=str(error) if error is not None else None,
+                parse_error_kind=error.kind if error is not None else parsed.kind,
+                action_id=action_id,
+                action_name=str(step_info.get("action", parsed.action)),
+                feedback=feedback,
+                success=ok,
+                reward=float(reward),
+                task_progress=float(step_info.get("reward", reward)),
+                injected=injected,
+                failure_context=step_info.get("failure_context") if not ok else None,
+                timings=Timings(model_s=model_s, env_s=env_s, runtime_s=runtime_s),
+                usage=UsageRecord(**gen.usage.__dict__) if gen.usage else None,
+            )
+        )
+        st.turns.append(VABTurn(text, reply))
+        st.history.append(HistoryEntry(action_id, feedback))
+        st.outcomes.append(ok)
+        st.failed += not ok
+        st.reward = float(step_info.get("reward", reward))
+        st.success = bool(step_info.get("task_success", False))
+        done = step_info.get("stop_reason")
+        if terminated or truncated or done:
+            message = str(done or ("task completed successfully" if st.success else "task failed"))
+            st.done_message = message
+            st.stop = STOP_REASONS.get(message, message.replace(" ", "_"))
+        return new_obs
+
+    def _record(self, st: _State, split: str, started: float) -> EpisodeRecord:
+        rounds = len(st.outcomes)
+        status = SAMPLE_STATUS.get(st.done_message) if st.done_message else None
+        return EpisodeRecord(
+            episode_id=st.episode_id,
+            split=split,
+            instruction=self.instruction,
+            success=st.success,
+            task_success=1.0 if st.success else 0.0,
+            task_progress=1.0 if st.success else st.reward,
+            num_steps=rounds,
+            planner_steps=rounds,
+            planner_output_error=st.malformed,
+            num_invalid_actions=st.failed,
+            num_invalid_action_ratio=st.failed / rounds if rounds else 0.0,
+            empty_plan=0,
+            reward=st.reward,
+            subgoal_reward=st.reward - st.initial_reward,
+            stop_reason=st.stop or "unknown",
+            episode_elapsed_seconds=time.perf_counter() - started,
+            failed_actions=st.failed,
+            injected_failures=st.injected,
+            env=self.env_name,
+            policy=self.policy.name,
+            usage=st.usage,
+            action_outcomes=st.outcomes,
+            sample_status=status,
+            initial_reward=st.initial_reward,
+            final_reward=st.reward,
+            vab_reward=vab_reward(self.vab_env, st.success, st.initial_reward, st.reward),
+        )
+
+
+async def run_vab_episode(
+    env: gymnasium.Env[Any, Any],
+    policy: Policy,
+    episode_id: str,
+    config: EpisodeConfig,
+    seed: int = 0,
+    env_name: str = "",
+) -> EpisodeResult:
+    return await VABEpisodeRunner(env, policy, config, seed, env_name).run(episode_id)
