@@ -7,6 +7,7 @@ import asyncio
 import base64
 import binascii
 import itertools
+import re
 import secrets
 import time
 import uuid
@@ -29,6 +30,9 @@ from agent_runtime.prompting import (
 from agent_runtime.records import UsageRecord
 from agent_runtime.schemas import SCHEMA_NAME, constrained_plan_schema
 from agent_runtime.telemetry import ServerMetrics
+from agent_runtime.vab.calls import VAB_ENVS
+from agent_runtime.vab.grammar import reply_regex
+from agent_runtime.vab.prompting import system_prompt
 from agent_runtime.wire import (
     ActOptions,
     ActRequest,
@@ -420,7 +424,14 @@ class PolicyService:
             next(self._calls),
             language_only,
         )
-        if actions is None and self.policy.name == "random":
+        vab = detect_vab(messages)
+        regex = None
+        if vab is not None:
+            known = vab_names(messages)
+            context.vab_env, context.known = vab, known
+            if self.settings.tighten_schema:
+                regex = reply_regex(vab, known.get("objects"), known.get("rooms"))
+        elif actions is None and self.policy.name == "random":
             raise BadRequest(
                 "the random policy needs the harness's action list "
                 "('action id i: name') in the prompt"
@@ -434,6 +445,7 @@ class PolicyService:
                 temperature=float(body.get("temperature") or 0.0),
                 max_tokens=int(body.get("max_tokens") or body.get("max_completion_tokens") or 2048),
                 context=context,
+                response_regex=regex,
             )
         )
         self.metrics.model_seconds.inc(time.perf_counter() - start)
@@ -457,6 +469,45 @@ class PolicyService:
                 "total_tokens": (usage.prompt_tokens + usage.completion_tokens) if usage else 0,
             },
         }
+
+
+def _text_of(content: Any) -> str:
+    if isinstance(content, str):
+        return content
+    if isinstance(content, list):
+        return "\n".join(
+            p.get("text", "") for p in content if isinstance(p, dict) and p.get("type") == "text"
+        )
+    return ""
+
+
+def detect_vab(messages: list[dict[str, Any]]) -> str | None:
+    """'omnigibson' / 'minecraft' when the conversation opens with a VAB system prompt."""
+    first = messages[0] if messages else {}
+    if first.get("role") != "system":
+        return None
+    text = _text_of(first.get("content"))
+    for env in VAB_ENVS:
+        if text == system_prompt(env):
+            return env
+    return None
+
+
+_OBJECT_ID = re.compile(r"\b[0-9]+\.[A-Za-z_]+\b")
+_ROOMS = re.compile(r"The reachable rooms during the task are: (.*)\n")
+
+
+def vab_names(messages: list[dict[str, Any]]) -> dict[str, list[str]]:
+    """Object ids and rooms a VAB-OmniGibson conversation has mentioned (for scripted policies
+    and the reply regex); empty lists leave the regex generic."""
+    texts = [_text_of(m.get("content")) for m in messages if m.get("role") == "user"]
+    objects = sorted({o for t in texts for o in _OBJECT_ID.findall(t)})
+    rooms: list[str] = []
+    for t in texts:
+        m = _ROOMS.search(t)
+        if m and m.group(1) != "None.":
+            rooms = [r.strip() for r in m.group(1).rstrip(".").split(",") if r.strip()]
+    return {"objects": objects, "rooms": rooms}
 
 
 def _last_user_text(messages: list[dict[str, Any]]) -> str:

@@ -422,3 +422,31 @@ def test_serve_cli_rejects_the_expert_policy(capsys):
 
     assert main(["--policy", "expert"]) == 2
     assert "cannot be served" in capsys.readouterr().err
+
+
+def test_vab_conversations_through_the_openai_route():
+    """VAB's own openai-chat agent can point at the server: the system prompt identifies the
+    benchmark, scripted policies answer in its format and --tighten-schema adds the reply regex."""
+    from agent_runtime.vab.calls import parse_action
+    from agent_runtime.vab.prompting import VABPromptBuilder
+
+    first = (
+        "Your task goal is: Please put 5.candle into 1.basket.\n"
+        "The reachable rooms during the task are: living_room_0, kitchen_0.\n"
+        "Action Feedback: None actions before.\nAt Hand Object: None.\n"
+        "Current Room: living_room_0.\nVision Input: "
+    )
+    messages = VABPromptBuilder("omnigibson").messages([], first, image_url="/og_logs/000.png")
+    body = {"model": "m", "messages": messages, "temperature": 0, "max_tokens": 512}
+    policy = Recording()
+    with client(policy, served_model_names=("m",), tighten_schema=True) as c:
+        reply = c.post("/v1/chat/completions", json=body).json()
+    text = reply["choices"][0]["message"]["content"]
+    assert parse_action(text, "omnigibson").error is None
+    request = policy.requests[0]
+    assert request.context.vab_env == "omnigibson"
+    assert request.context.known == {
+        "objects": ["1.basket", "5.candle"],
+        "rooms": ["living_room_0", "kitchen_0"],
+    }
+    assert "5\\.candle" in request.response_regex and request.response_schema is None
