@@ -166,3 +166,38 @@ def test_agent_run_with_the_embedded_model_has_no_parse_errors(tmp_path):
     assert summary["decoding"]["constrained"] is True
     assert summary["backend"]["backend"] == "vllm" and summary["backend"]["model"] == "smollm2"
     assert summary["backend"]["constrained_verified"] is True
+
+
+@pytest.mark.vllm
+def test_inproc_generation_honours_the_vab_reply_regex():
+    """VisualAgentBench has no JSON: the reply regex constrains the OBSERVATION/THOUGHT/ACTION
+    text, and the call parses without a format or arity error."""
+    import re
+
+    from agent_runtime.vab.calls import parse_action, postprocess_reply
+    from agent_runtime.vab.grammar import reply_regex
+    from agent_runtime.vab.prompting import VABPromptBuilder
+
+    objects, rooms = ["5.candle", "1.basket"], ["living_room_0"]
+    regex = reply_regex("omnigibson", objects, rooms, max_line=60)
+    text = (
+        "Your task goal is: Please put 5.candle into 1.basket.\n"
+        "The reachable rooms during the task are: living_room_0.\n"
+        "Action Feedback: None actions before.\nAt Hand Object: None.\n"
+        "Current Room: living_room_0.\nVision Input: "
+    )
+    messages = VABPromptBuilder("omnigibson").messages([], text, scene="5.candle, 1.basket")
+    policy = VLLMPolicy("smollm2", mode="inproc", probe=False)
+
+    async def go():
+        try:
+            return await policy.generate(
+                GenerationRequest(messages, None, max_tokens=200, response_regex=regex)
+            )
+        finally:
+            await policy.aclose()
+
+    gen = asyncio.run(go())
+    assert re.fullmatch(regex, gen.text), gen.text
+    parsed = parse_action(postprocess_reply(gen.text, "omnigibson"), "omnigibson")
+    assert parsed.error is None and parsed.deferred_error is None
