@@ -103,7 +103,7 @@ def load_rules(family: str) -> RuleSet:
         raise ConfigError(f"no failure taxonomy rules for {family!r}") from exc
     rules = []
     for r in raw["rules"]:
-        if r["subtype"] not in PLANNING + REASONING:
+        if r["subtype"] not in (*PLANNING, *REASONING, "unclassified"):
             raise ConfigError(f"rule {r['id']}: unknown subtype {r['subtype']!r}")
         rules.append(
             Rule(

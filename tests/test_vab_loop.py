@@ -149,3 +149,42 @@ def test_real_client_drives_a_container_over_the_socket_protocol(tmp_path) -> No
     assert first[1]["image_url"]["url"] == f"data:image/png;base64,{tmp_path}/000.png"
     assert result.steps[0].feedback == "Moved successfully!" and result.steps[0].success
     assert result.record.instruction == "Please toggle on 1.button."
+
+
+def test_agent_run_on_a_vab_env_writes_results_report_and_vab_metrics(tmp_path, monkeypatch):
+    from agent_runtime import envs
+    from agent_runtime.cli import run_main
+
+    monkeypatch.setitem(
+        envs.ENVS,
+        "Toy-VAB-v0",
+        envs.EnvInfo(
+            "Toy-VAB-v0", "tests.fakes.toy_vab", "vab_omnigibson", ("test",), 5, "vab-call"
+        ),
+    )
+    out = tmp_path / "run"
+    code = run_main(
+        [
+            "--env",
+            "Toy-VAB-v0",
+            "--episodes",
+            "5",
+            "--policy",
+            "expert",
+            "--inject-failures",
+            "0.5",
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
+    )
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["episodes"] == 5 and summary["success_rate"] == 1.0
+    assert summary["average_reward"] == 1.0 and summary["sample_status"] == {"completed": 5}
+    assert summary["injected_failures"] >= 1
+    # Injected wrong objects fail with "not toggleable" and are classified by the VAB rules.
+    assert summary["failure_taxonomy"]["rules"].get("unsupported-state-change", 0) >= 1
+    assert (out / "report.html").exists()
+    too_many = ["--env", "Toy-VAB-v0", "--episodes", "6", "--out", str(tmp_path / "x")]
+    assert run_main([*too_many, "--no-progress"]) == 2

@@ -78,3 +78,8 @@ class ToyVABEnv(gym.Env[dict[str, Any], str]):
 
     def expert_action(self) -> str:
         return "toggle_on(1.button)"
+
+
+TOY_ID = "Toy-VAB-v0"
+if TOY_ID not in gym.registry:
+    gym.register(id=TOY_ID, entry_point="tests.fakes.toy_vab:ToyVABEnv", disable_env_checker=True)
