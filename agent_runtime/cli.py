@@ -393,7 +393,15 @@ def prompt_parser() -> argparse.ArgumentParser:
         prog="agent-prompt", description="Print the exact prompt text of one call."
     )
     ap.add_argument("--env", default="habitat", help=f"environment ({', '.join(known_names())})")
-    ap.add_argument("--instruction", required=True)
+    ap.add_argument(
+        "--instruction", default=None, help="the task (EmbodiedBench; VAB takes it from the task)"
+    )
+    ap.add_argument(
+        "--calls",
+        type=Path,
+        default=None,
+        help='VAB: JSON list of replies or calls ["move(5.candle)", ...] to play before printing',
+    )
     ap.add_argument(
         "--history",
         type=Path,
@@ -442,10 +450,49 @@ def _load_history(path: Path | None, actions: ActionSpace) -> list[HistoryEntry]
     return out
 
 
+def _vab_prompt(args: argparse.Namespace, env_id: str) -> int:
+    """The chat the harness would send at this point of a VAB episode (after `--calls`)."""
+    from agent_runtime.vab.calls import postprocess_reply
+    from agent_runtime.vab.prompting import VABPromptBuilder, VABTurn
+
+    calls: list[str] = []
+    if args.calls is not None:
+        try:
+            calls = [str(c) for c in json.loads(args.calls.read_text(encoding="utf-8"))]
+        except (OSError, ValueError, TypeError) as exc:
+            raise ConfigError(f"cannot read --calls file {args.calls}: {exc}") from exc
+    env = make_env(env_id)
+    try:
+        obs, info = env.reset(seed=0, options={"episode_id": args.episode_id or "test/0"})
+        vab_env = str(info["functions"])
+        turns: list[VABTurn] = []
+        for call in calls:
+            reply = postprocess_reply(call if "ACTION" in call else f"ACTION: {call}", vab_env)
+            new_obs, _, terminated, truncated, _ = env.step(reply)
+            turns.append(VABTurn(str(obs["text"]), reply))
+            obs = new_obs
+            if terminated or truncated:
+                raise ConfigError(f"the episode ended after {len(turns)} of the --calls")
+    finally:
+        env.close()
+    builder = VABPromptBuilder(vab_env)
+    messages = builder.messages(turns, str(obs["text"]), obs.get("image_url"), obs.get("scene"))
+    if args.messages:
+        sys.stdout.write(json.dumps(messages, indent=1, ensure_ascii=False) + "\n")
+    else:
+        sys.stdout.write(str(messages[-1]["content"][0]["text"]))
+    sys.stdout.flush()
+    return 0
+
+
 def prompt_main(argv: list[str] | None = None) -> int:
     args = prompt_parser().parse_args(argv)
     try:
         info = resolve_env(args.env)
+        if info.format == "vab-call":
+            return _vab_prompt(args, info.env_id)
+        if args.instruction is None:
+            raise ConfigError("--instruction is required for EmbodiedBench envs")
         env = make_env(info.env_id)
         options = {"episode_id": args.episode_id or f"{info.splits[0]}/0"}
         _, reset_info = env.reset(seed=0, options=options)
