@@ -1,12 +1,14 @@
 """The Minecraft harness's check of `execute` prompts (`MCS/env/prompt_examiner.py`).
 
 The executor (STEVE-1) only follows short verb-object phrases; the harness refuses other prompts
-with these messages, suggesting the two reference prompts closest by sentence BLEU. BLEU comes
-from nltk (smoothing method 4), as in the harness, so the suggestions are the same.
+with these messages, suggesting the two reference prompts closest by sentence BLEU. The harness
+scores with nltk (smoothing method 4); `sentence_bleu` computes the same numbers without it.
 """
 
 from __future__ import annotations
 
+import math
+from collections import Counter
 from functools import lru_cache
 
 # MC/prompt.py::REFERENCES, in order (ties in BLEU keep this order, as the harness's stable sort).
@@ -29,27 +31,51 @@ REFERENCES: tuple[str, ...] = (
 )
 
 
-def _bleu(reference: str, candidate: str) -> float:
-    try:
-        from nltk.translate.bleu_score import (  # type: ignore[import-untyped]
-            SmoothingFunction,
-            sentence_bleu,
-        )
-    except ImportError as exc:  # nltk is a core dependency; this guards broken installs
-        from agent_runtime.errors import MissingDependency
+def _ngrams(words: list[str], n: int) -> Counter[tuple[str, ...]]:
+    return Counter(tuple(words[i : i + n]) for i in range(len(words) - n + 1))
 
-        raise MissingDependency("nltk", "dev") from exc
-    return float(
-        sentence_bleu(
-            [reference.split()], candidate.split(), smoothing_function=SmoothingFunction().method4
-        )
-    )
+
+def sentence_bleu(reference: list[str], hypothesis: list[str]) -> float:
+    """nltk 3.10 `sentence_bleu([reference], hypothesis, smoothing_function=method4)`, the
+    harness's scorer (a test checks equality with nltk itself).
+
+    Default weights (0.25 each for 1..4-grams); clipped n-gram precision; brevity penalty from
+    the single reference; method4 (k=5) replaces the i-th zero precision by
+    1 / (2**i * k / ln(len(hypothesis))) / denominator.
+    """
+    hyp_len = len(hypothesis)
+    nums: list[int] = []
+    dens: list[int] = []
+    for n in range(1, 5):
+        counts = _ngrams(hypothesis, n)
+        ref = _ngrams(reference, n)
+        nums.append(sum(min(c, ref[g]) for g, c in counts.items()))
+        dens.append(max(1, sum(counts.values())))
+    if nums[0] == 0:
+        return 0.0
+    ref_len = len(reference)
+    if hyp_len > ref_len:
+        bp = 1.0
+    elif hyp_len == 0:
+        bp = 0.0
+    else:
+        bp = math.exp(1 - ref_len / hyp_len)
+    p: list[float] = []
+    incvnt = 1
+    for num, den in zip(nums, dens, strict=True):
+        if num == 0 and hyp_len > 1:
+            p.append(1 / (2**incvnt * 5 / math.log(hyp_len)) / den)
+            incvnt += 1
+        else:
+            p.append(num / den)
+    return bp * math.exp(math.fsum(0.25 * math.log(x) for x in p if x > 0))
 
 
 @lru_cache(maxsize=4096)
 def similar_references(prompt: str) -> tuple[str, str]:
-    scores = sorted(((r, _bleu(r, prompt)) for r in REFERENCES), key=lambda x: x[1], reverse=True)
-    return scores[0][0], scores[1][0]
+    hyp = prompt.split()
+    scored = sorted(REFERENCES, key=lambda r: sentence_bleu(r.split(), hyp), reverse=True)
+    return scored[0], scored[1]
 
 
 def check_prompt(prompt: str) -> tuple[bool, str]:
