@@ -121,7 +121,7 @@ class RealVABEnv(gym.Env[dict[str, Any], str]):
         self.launch = launch
         self.image_root = image_root
         self.tasks = tasks
-        self.action_space = spaces.Text(max_length=8192)  # type: ignore[assignment]
+        self.action_space = spaces.Text(max_length=8192)
         self.observation_space = spaces.Dict(
             {"text": spaces.Text(max_length=65536), "image_url": spaces.Text(max_length=4096)}
         )
@@ -243,9 +243,9 @@ class RealOmniGibsonEnv(RealVABEnv):
     vab_env = "omnigibson"
 
     def _default_tasks(self) -> list[dict[str, str]]:
-        from adapters.vab_omnigibson.data import load_tasks
+        from adapters.vab_omnigibson.data import load_data
 
-        return [{"task": t.activity, "scene": t.scene} for t in load_tasks()]
+        return [{"task": t.activity, "scene": t.scene} for t in load_data().tasks]
 
     def _goal(self, text: str) -> str:
         m = _OG_GOAL.match(text)
@@ -271,9 +271,9 @@ class RealMinecraftEnv(RealVABEnv):
     vab_env = "minecraft"
 
     def _default_tasks(self) -> list[dict[str, str]]:
-        from adapters.vab_minecraft.data import load_tasks
+        from adapters.vab_minecraft.data import load_data
 
-        return [{"task": t.task} for t in load_tasks()]
+        return [{"task": t.name} for t in load_data().tasks]
 
     def _goal(self, text: str) -> str:
         m = _MC_GOAL.match(text)
