@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 try:
-    from fastapi import Depends, FastAPI, Request, Response
+    from fastapi import Depends, FastAPI, File, Form, Request, Response, UploadFile
     from fastapi.exceptions import RequestValidationError
     from fastapi.responses import JSONResponse, PlainTextResponse
 except ImportError as exc:  # pragma: no cover - exercised only without the extra
@@ -287,9 +287,34 @@ def create_app(settings: ServerSettings | None = None, policy: Policy | None = N
     async def chat_completions(body: ChatCompletionBody, request: Request) -> dict[str, Any]:
         return await service(request).chat_completion(body.model_dump())
 
+    _vab_multipart_route(app, guarded, service)
     _install_error_handlers(app)
     app.add_middleware(_Middleware, state=app.state)
     return app
+
+
+def _vab_multipart_route(
+    app: FastAPI, guarded: Any, service: Callable[[Request], PolicyService]
+) -> None:
+    """`POST /vab/generate`: VAB's fine-tuned-agent endpoint (multipart `prompt` + `image`,
+    reply `{"response": …}`). Needs python-multipart (in the `server` extra)."""
+    try:
+        import python_multipart  # noqa: F401
+    except ImportError:
+        logging.getLogger(__name__).warning(
+            "python-multipart is not installed; /vab/generate is off "
+            "(pip install 'infuser-runtime[server]')"
+        )
+        return
+    @app.post("/vab/generate", dependencies=guarded)
+    async def vab_generate(
+        request: Request,
+        prompt: str = Form(...),
+        image: UploadFile | None = File(None),
+        model: str | None = Form(None),
+    ) -> dict[str, Any]:
+        data = await image.read() if image is not None else None
+        return await service(request).prompt_string_completion(prompt, data, model)
 
 
 class _Unauthorized(Exception):

@@ -396,6 +396,33 @@ class PolicyService:
             ],
         }
 
+    async def prompt_string_completion(
+        self, prompt: str, image: bytes | None, model: str | None = None
+    ) -> dict[str, Any]:
+        """VAB's fine-tuned-agent protocol: a `prompt_string` prompt and one image in, the reply
+        as `{"response": text}` out (`configs/agents/finetuned_agent.yaml`)."""
+        from agent_runtime.vab import prompt_string
+
+        url = None
+        if image:
+            if len(image) > self.settings.max_image_bytes:
+                raise PayloadTooLarge(
+                    f"image is {len(image)} bytes; the limit is {self.settings.max_image_bytes}"
+                )
+            url = "data:image/png;base64," + base64.b64encode(image).decode()
+        try:
+            messages = prompt_string.parse(prompt, url)
+        except ConfigError as exc:
+            raise BadRequest(str(exc)) from exc
+        body = {
+            "model": model or self.settings.served_model_names[0],
+            "messages": messages,
+            "temperature": 0.0,
+            "max_tokens": 512,
+        }
+        out = await self.chat_completion(body)
+        return {"response": out["choices"][0]["message"]["content"]}
+
     async def chat_completion(self, body: dict[str, Any]) -> dict[str, Any]:
         model = body.get("model")
         if model not in self.settings.served_model_names:

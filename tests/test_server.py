@@ -450,3 +450,76 @@ def test_vab_conversations_through_the_openai_route():
         "rooms": ["living_room_0", "kitchen_0"],
     }
     assert "5\\.candle" in request.response_regex and request.response_schema is None
+
+
+def test_vab_fine_tuned_agent_endpoint_round_trips_the_prompt_string():
+    """VAB's finetuned_agent.yaml posts a prompt_string prompt and one image as multipart and
+    reads {"response": ...}; the server rebuilds the chat, so any backend answers it."""
+    from agent_runtime.vab import prompt_string
+    from agent_runtime.vab.calls import parse_action
+    from agent_runtime.vab.prompting import VABPromptBuilder, VABTurn, system_prompt
+
+    turns = [
+        VABTurn(
+            "Your task goal is: Put 5.candle into 1.basket.\nVision Input: ",
+            "ACTION: move(5.candle)",
+        )
+    ]
+    messages = VABPromptBuilder("omnigibson").messages(
+        turns, "Action Feedback: x\nVision Input: ", image_url="file:///og_logs/001.png"
+    )
+    prompt, image_path = prompt_string.render(messages)
+    assert image_path == "/og_logs/001.png" and prompt.endswith("<|assistant|>\n")
+    policy = Recording()
+    with client(policy, served_model_names=("m",)) as c:
+        r = c.post(
+            "/vab/generate",
+            data={"prompt": prompt},
+            files={"image": ("0.png", b"\x89PNG", "image/png")},
+        )
+        assert r.status_code == 200, r.text
+        assert parse_action(r.json()["response"], "omnigibson").error is None
+        bad = c.post("/vab/generate", data={"prompt": "no markers"})
+        assert bad.status_code == 400
+    seen = policy.requests[0].messages
+    assert seen[0] == {"role": "system", "content": system_prompt("omnigibson")}
+    assert seen[2] == {"role": "assistant", "content": "ACTION: move(5.candle)"}
+    assert (
+        seen[1]["content"]
+        == "Your task goal is: Put 5.candle into 1.basket.\nVision Input: Omitted.\n"
+    )
+    assert seen[-1]["content"][1]["image_url"]["url"].startswith("data:image/png;base64,")
+    assert policy.requests[0].context.vab_env == "omnigibson"
+
+
+def test_prompt_string_truncates_like_the_harness():
+    from agent_runtime.vab import prompt_string
+
+    msgs = [{"role": "system", "content": "S"}]
+    for i in range(40):
+        msgs.append(
+            {"role": "user", "content": [{"type": "text", "text": f"turn {i} " + "word " * 60}]}
+        )
+        msgs.append({"role": "assistant", "content": f"ACTION: move({i}.apple)"})
+    msgs.append(
+        {
+            "role": "user",
+            "content": [
+                {"type": "text", "text": "now"},
+                {"type": "image_url", "image_url": {"url": "file:///x.png"}},
+            ],
+        }
+    )
+    fmt = prompt_string.PromptStringFormat(text_context_limit=1000)
+    prompt, _ = prompt_string.render(msgs, fmt)
+    assert prompt_string.TRUNCATED in prompt
+    assert (
+        "turn 0 " in prompt
+        and "turn 1 " in prompt
+        and "turn 39 " in prompt
+        and "turn 20 " not in prompt
+    )
+    assert prompt_string.estimate_tokens(prompt) <= 1000 + 200
+    parsed = prompt_string.parse(prompt, "data:image/png;base64,AAAA")
+    assert parsed[0]["role"] == "system" and parsed[-1]["content"][0]["text"] == "now"
+    assert all(prompt_string.TRUNCATED not in str(m["content"]) for m in parsed)
