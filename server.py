@@ -17,7 +17,7 @@ import time
 from collections.abc import AsyncIterator, Awaitable, Callable, MutableMapping
 from contextlib import asynccontextmanager
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any
 
 try:
     from fastapi import Depends, FastAPI, File, Form, Request, Response, UploadFile
@@ -306,12 +306,13 @@ def _vab_multipart_route(
             "(pip install 'infuser-runtime[server]')"
         )
         return
+
     @app.post("/vab/generate", dependencies=guarded)
     async def vab_generate(
         request: Request,
-        prompt: str = Form(...),
-        image: UploadFile | None = File(None),
-        model: str | None = Form(None),
+        prompt: Annotated[str, Form()],
+        image: Annotated[UploadFile | None, File()] = None,
+        model: Annotated[str | None, Form()] = None,
     ) -> dict[str, Any]:
         data = await image.read() if image is not None else None
         return await service(request).prompt_string_completion(prompt, data, model)
