@@ -78,6 +78,8 @@ def test_real_envs_know_the_task_tables_and_launch_containers(tmp_path) -> None:
         assert info["task"] == "assembling_gift_baskets" and info["rooms"]
         assert obs["text"].startswith("Your task goal is: ")
         env.step("OBSERVATION: x\nTHOUGHT: y\nACTION: done()")
+        assert env._proc is not None
+        env._proc.wait(timeout=20)  # the stand-in command exits by itself
     finally:
         env.close()
     container.join(timeout=20)

@@ -89,8 +89,18 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
             api_key=args.api_key or os.environ.get("OPENAI_API_KEY"),
         )
         llm = CachedPolicy(inner, _cache_dir(args))
-    annotator = LLMAnnotator(llm) if args.annotator == "llm" and llm else TemplateAnnotator()
-    injector = LLMInjector(llm) if args.injector == "llm" and llm else TaxonomyInjector()
+    annotator: Any
+    injector: Any
+    if info.format == "vab-call":
+        from agent_runtime.synth import vab_synth as vs
+
+        annotator = vs.LLMVABAnnotator(llm) if args.annotator == "llm" and llm else None
+        annotator = annotator or vs.TemplateVABAnnotator()
+        injector = vs.LLMVABInjector(llm) if args.injector == "llm" and llm else None
+        injector = injector or vs.TaxonomyVABInjector()
+    else:
+        annotator = LLMAnnotator(llm) if args.annotator == "llm" and llm else TemplateAnnotator()
+        injector = LLMInjector(llm) if args.injector == "llm" and llm else TaxonomyInjector()
     config = SynthConfig(
         env=info.env_id,
         episode_ids=episode_ids(info, args.episodes, args.split),

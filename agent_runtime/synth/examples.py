@@ -25,6 +25,27 @@ class Example:
     output: str
     images: list[str] = field(default_factory=list)
     meta: dict[str, Any] = field(default_factory=dict)
+    # Multi-turn input (VisualAgentBench): the whole chat before `output`; `input` then holds
+    # the last user text for display.
+    messages: list[dict[str, Any]] | None = None
+
+
+def _chat(e: Example) -> list[dict[str, Any]]:
+    """The example as chat messages ending with the target reply."""
+    if e.messages is None:
+        return [
+            {"role": "user", "content": _user_content(e)},
+            {"role": "assistant", "content": e.output},
+        ]
+    flat = [
+        {"role": m["role"], "content": m["content"] if isinstance(m["content"], str) else _text(m)}
+        for m in e.messages
+    ]
+    return [*flat, {"role": "assistant", "content": e.output}]
+
+
+def _text(message: dict[str, Any]) -> str:
+    return "".join(p.get("text", "") for p in message["content"] if p.get("type") == "text")
 
 
 def _builder(family: str, split: str) -> EBPromptBuilder:
@@ -115,10 +136,7 @@ def write_llama_factory(examples: Sequence[Example], directory: Path, name: str)
     directory.mkdir(parents=True, exist_ok=True)
     rows = [
         {
-            "messages": [
-                {"role": "user", "content": _user_content(e)},
-                {"role": "assistant", "content": e.output},
-            ],
+            "messages": _chat(e),
             "images": list(e.images),
         }
         for e in examples
@@ -146,20 +164,16 @@ def write_llama_factory(examples: Sequence[Example], directory: Path, name: str)
 def write_openai_jsonl(examples: Iterable[Example], path: Path) -> Path:
     with path.open("w", encoding="utf-8") as fh:
         for e in examples:
-            content: Any = e.input
-            if e.images:
-                content = [{"type": "image_url", "image_url": {"url": u}} for u in e.images]
-                content.append({"type": "text", "text": e.input})
-            fh.write(
-                json.dumps(
-                    {
-                        "messages": [
-                            {"role": "user", "content": content},
-                            {"role": "assistant", "content": e.output},
-                        ]
-                    },
-                    ensure_ascii=False,
-                )
-                + "\n"
-            )
+            if e.messages is not None:
+                messages = _chat(e)
+            else:
+                content: Any = e.input
+                if e.images:
+                    content = [{"type": "image_url", "image_url": {"url": u}} for u in e.images]
+                    content.append({"type": "text", "text": e.input})
+                messages = [
+                    {"role": "user", "content": content},
+                    {"role": "assistant", "content": e.output},
+                ]
+            fh.write(json.dumps({"messages": messages}, ensure_ascii=False) + "\n")
     return path

@@ -133,9 +133,9 @@ async def synthesize_episode(
     return summary, examples, rejections
 
 
-async def synthesize(
-    config: SynthConfig, annotator: Annotator, injector: Injector
-) -> dict[str, Any]:
+async def synthesize(config: SynthConfig, annotator: Any, injector: Any) -> dict[str, Any]:
+    """Run the synthesis; the annotator and injector are the JSON-plan ones (`annotate.py`) or,
+    for VisualAgentBench envs, the call-format ones (`vab_synth.py`)."""
     out = config.out_dir
     out.mkdir(parents=True, exist_ok=True)
     episodes_file, examples_file, rejections_file = (
@@ -158,12 +158,20 @@ async def synthesize(
         json.dumps(config.description, indent=2) + "\n", encoding="utf-8"
     )
     gate, lock = asyncio.Semaphore(max(1, config.concurrency)), asyncio.Lock()
+    vab = resolve_env(config.env).format == "vab-call"
 
     async def one(episode_id: str) -> None:
         async with gate:
-            summary, examples, rejections = await synthesize_episode(
-                config, episode_id, annotator, injector
-            )
+            if vab:
+                from agent_runtime.synth.vab_synth import synthesize_vab_episode
+
+                summary, examples, rejections = await synthesize_vab_episode(
+                    config, episode_id, annotator, injector, _rng(config.seed, episode_id)
+                )
+            else:
+                summary, examples, rejections = await synthesize_episode(
+                    config, episode_id, annotator, injector
+                )
         async with lock:
             _append(rejections_file, [json.dumps(asdict(r)) + "\n" for r in rejections.items])
             _append(examples_file, [example_line(e) for e in examples])
