@@ -94,6 +94,12 @@ async def _run(args: argparse.Namespace) -> dict[str, Any]:
     if info.format == "vab-call":
         from agent_runtime.synth import vab_synth as vs
 
+        if args.source != "expert" or args.layout != "serving" or args.guidance != "expert":
+            raise ConfigError(
+                "--source, --layout and --guidance apply to EmbodiedBench envs; VAB examples "
+                "are the harness's conversations"
+            )
+
         annotator = vs.LLMVABAnnotator(llm) if args.annotator == "llm" and llm else None
         annotator = annotator or vs.TemplateVABAnnotator()
         injector = vs.LLMVABInjector(llm) if args.injector == "llm" and llm else None
