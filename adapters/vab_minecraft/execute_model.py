@@ -26,12 +26,14 @@ README lists the sources with their tools and yields.
 
 from __future__ import annotations
 
+import json
 import math
 import random
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from importlib import resources
+from typing import TYPE_CHECKING, Any
 
 from adapters.vab_minecraft.data import UNDERGROUND_DEPTH, MinecraftData
 from adapters.vab_minecraft.recipes import find_slot
@@ -73,234 +75,20 @@ class Source:
     natural_as: str | None = None  # found wherever this NATURAL resource is (default: itself)
 
 
-D = Drop
-_s = Source
+def _source(row: dict[str, Any]) -> Source:
+    fields = dict(row)
+    fields["drops"] = tuple(Drop(*d) for d in row["drops"])
+    fields["units"] = tuple(row["units"])
+    fields["pool"] = tuple(row.get("pool", ()))
+    return Source(**fields)
+
+
+# The table is data (data/executor.json, documented in README.md); flowers are added below.
 SOURCES: dict[str, Source] = {
-    s.name: s
-    for s in (
-        _s("tree", (D("oak_log", 1, 1),), (3, 6), "surface", tool="axe"),
-        _s(
-            "stripped_log",
-            (D("stripped_oak_log", 1, 1),),
-            (2, 5),
-            "surface",
-            tool="axe",
-            natural_as="tree",
-        ),  # noqa: E501
-        _s(
-            "leaves",
-            (D("stick", 0, 1, 0.3), D("apple", 1, 1, 0.1), D("oak_sapling", 1, 1, 0.2)),
-            (4, 10),
-            "surface",
-        ),  # noqa: E501
-        _s("grass", (D("wheat_seeds", 1, 1, 0.3),), (4, 10), "surface"),
-        _s("dirt", (D("dirt", 1, 1),), (4, 10), "surface", tool="shovel"),
-        _s("sand", (D("sand", 1, 1),), (3, 8), "surface", tool="shovel"),
-        _s(
-            "gravel",
-            (D("gravel", 1, 1, 0.9), D("flint", 1, 1, 0.1)),
-            (2, 6),
-            "surface",
-            tool="shovel",
-        ),  # noqa: E501
-        _s("stone", (D("cobblestone", 1, 1),), (4, 10), "underground", tool="pickaxe", tier=0),
-        _s(
-            "coal",
-            (D("coal", 1, 1), D("cobblestone", 0, 2)),
-            (2, 5),
-            "underground",
-            tool="pickaxe",
-            tier=0,
-        ),  # noqa: E501
-        _s(
-            "iron",
-            (D("iron_ore", 1, 1), D("cobblestone", 0, 2)),
-            (1, 4),
-            "underground",
-            tool="pickaxe",
-            tier=1,
-            layer=56,
-        ),  # noqa: E501
-        _s(
-            "lapis",
-            (D("lapis_lazuli", 4, 8), D("cobblestone", 0, 2)),
-            (1, 2),
-            "underground",
-            tool="pickaxe",
-            tier=1,
-            layer=30,
-        ),  # noqa: E501
-        _s(
-            "gold",
-            (D("gold_ore", 1, 1), D("cobblestone", 0, 2)),
-            (1, 3),
-            "underground",
-            tool="pickaxe",
-            tier=2,
-            layer=32,
-        ),  # noqa: E501
-        _s(
-            "redstone",
-            (D("redstone", 4, 5), D("cobblestone", 0, 2)),
-            (1, 3),
-            "underground",
-            tool="pickaxe",
-            tier=2,
-            layer=16,
-        ),  # noqa: E501
-        _s(
-            "diamond",
-            (D("diamond", 1, 1), D("cobblestone", 0, 2)),
-            (1, 3),
-            "underground",
-            tool="pickaxe",
-            tier=2,
-            layer=16,
-        ),  # noqa: E501
-        _s(
-            "obsidian",
-            (D("obsidian", 1, 1),),
-            (2, 4),
-            "bundle",
-            tool="pickaxe",
-            tier=3,
-            bundle="obsidian",
-        ),  # noqa: E501
-        _s(
-            "blackstone",
-            (D("blackstone", 1, 1),),
-            (3, 6),
-            "bundle",
-            tool="pickaxe",
-            tier=0,
-            bundle="blackstone",
-        ),  # noqa: E501
-        _s(
-            "sugar_cane",
-            (D("sugar_cane", 1, 1),),
-            (3, 7),
-            "surface",
-            bundle="sugar_cane",
-            kind="plant",
-        ),  # noqa: E501
-        _s("bamboo", (D("bamboo", 1, 1),), (3, 8), "bundle", bundle="bamboo", kind="plant"),
-        _s(
-            "wheat",
-            (D("wheat", 1, 1), D("wheat_seeds", 0, 3)),
-            (3, 8),
-            "bundle",
-            bundle="wheat",
-            kind="plant",
-        ),  # noqa: E501
-        _s("potato", (D("potato", 1, 4),), (3, 7), "bundle", bundle="potatoes", kind="plant"),
-        _s("carrot", (D("carrot", 1, 4),), (3, 7), "bundle", bundle="carrots", kind="plant"),
-        _s(
-            "mushroom",
-            (D("brown_mushroom", 1, 1, 0.5), D("red_mushroom", 1, 1, 0.5)),
-            (1, 3),
-            "surface",
-            kind="plant",
-        ),  # noqa: E501
-        _s("egg", (D("egg", 1, 1),), (3, 9), "bundle", kind="plant"),
-        _s(
-            "cow",
-            (D("beef", 1, 3), D("leather", 0, 2)),
-            (1, 3),
-            "surface",
-            tool="sword",
-            bundle="cow",
-            kind="mob",
-        ),  # noqa: E501
-        _s(
-            "sheep",
-            (D("white_wool", 1, 1), D("mutton", 1, 2)),
-            (1, 3),
-            "surface",
-            tool="sword",
-            bundle="sheep",
-            kind="mob",
-        ),  # noqa: E501
-        _s(
-            "pig", (D("porkchop", 1, 3),), (1, 3), "surface", tool="sword", bundle="pig", kind="mob"
-        ),  # noqa: E501
-        _s(
-            "chicken",
-            (D("chicken", 1, 1), D("feather", 0, 2)),
-            (1, 3),
-            "surface",
-            tool="sword",
-            bundle="chicken",
-            pool=("egg",),
-            kind="mob",
-        ),  # noqa: E501
-        _s(
-            "rabbit",
-            (D("rabbit", 0, 1), D("rabbit_hide", 0, 1), D("rabbit_foot", 1, 1, 0.1)),
-            (1, 3),
-            "bundle",
-            tool="sword",
-            bundle="rabbit",
-            kind="mob",
-        ),  # noqa: E501
-        _s(
-            "spider",
-            (D("string", 0, 2), D("spider_eye", 1, 1, 0.33)),
-            (1, 3),
-            "bundle",
-            tool="sword",
-            bundle="spider",
-            kind="mob",
-        ),  # noqa: E501
-        _s(
-            "skeleton",
-            (D("bone", 0, 2), D("arrow", 0, 2)),
-            (1, 3),
-            "bundle",
-            tool="sword",
-            bundle="skeleton",
-            pool=("bone",),
-            kind="mob",
-        ),  # noqa: E501
-        _s(
-            "creeper",
-            (D("gunpowder", 0, 2),),
-            (1, 3),
-            "bundle",
-            tool="sword",
-            bundle="creeper",
-            pool=("gunpowder",),
-            kind="mob",
-        ),  # noqa: E501
-        _s("zombie", (D("rotten_flesh", 0, 2),), (1, 2), "underground", tool="sword", kind="mob"),
-        _s(
-            "enderman",
-            (D("ender_pearl", 0, 1),),
-            (1, 3),
-            "bundle",
-            tool="sword",
-            bundle="enderman",
-            pool=("ender_pearl", "ender_eye"),
-            kind="mob",
-        ),  # noqa: E501
-        _s(
-            "slime",
-            (D("slime_ball", 0, 2),),
-            (1, 3),
-            "bundle",
-            tool="sword",
-            bundle="slime",
-            kind="mob",
-        ),  # noqa: E501
-        _s(
-            "shulker",
-            (D("shulker_shell", 1, 1, 0.5),),
-            (1, 3),
-            "bundle",
-            tool="sword",
-            bundle="shulker",
-            kind="mob",
-        ),  # noqa: E501
-    )
+    row["name"]: _source(row)
+    for row in json.loads(
+        resources.files("adapters.vab_minecraft").joinpath("data/executor.json").read_text("utf-8")
+    )["sources"]
 }
 
 FLOWERS = (
