@@ -188,3 +188,22 @@ def test_agent_run_on_a_vab_env_writes_results_report_and_vab_metrics(tmp_path, 
     assert (out / "report.html").exists()
     too_many = ["--env", "Toy-VAB-v0", "--episodes", "6", "--out", str(tmp_path / "x")]
     assert run_main([*too_many, "--no-progress"]) == 2
+
+
+def test_a_context_limit_ends_the_sample_like_vab() -> None:
+    from agent_runtime.errors import BackendError
+
+    class Overflow(Scripted):
+        async def generate(self, request):
+            if len(self.requests) >= 2:
+                raise BackendError(
+                    "HTTP 400: This model's maximum context length is 8192 tokens; "
+                    "your prompt has 9001 tokens"
+                )
+            return await super().generate(request)
+
+    result = run(ToyVABEnv(), Overflow(["ACTION: move(2.lamp)"] * 3))
+    assert result.error is None  # a result, not a crash: not retried on --resume
+    rec = result.record
+    assert rec.stop_reason == "agent_context_limit" and rec.sample_status == "agent context limit"
+    assert rec.num_steps == 2 and not rec.success

@@ -22,7 +22,7 @@ import gymnasium
 
 from agent_runtime.actions import ActionSpace
 from agent_runtime.episode import EpisodeConfig, EpisodeResult
-from agent_runtime.errors import AgentRuntimeError
+from agent_runtime.errors import AgentRuntimeError, BackendError
 from agent_runtime.policies.base import GenerationRequest, Policy, PolicyContext
 from agent_runtime.prompting import HistoryEntry
 from agent_runtime.records import EpisodeRecord, StepRecord, Timings, UsageRecord
@@ -38,6 +38,7 @@ STOP_REASONS = {
     "task limit reached": "task_limit_reached",
     "agent invalid action": "agent_invalid_action",
     "task error": "task_error",
+    "agent context limit": "agent_context_limit",
 }
 # src/typings SampleStatus of each done message (OG/container.py::execute).
 SAMPLE_STATUS = {
@@ -46,6 +47,7 @@ SAMPLE_STATUS = {
     "task limit reached": "task limit reached",
     "agent invalid action": "agent invalid action",
     "task error": "task error",
+    "agent context limit": "agent context limit",
 }
 MALFORMED_KINDS = ("missing_action", "malformed_call")
 
@@ -68,6 +70,16 @@ class _State:
     done_message: str = ""
     error: str | None = None
     usage: UsageRecord = field(default_factory=UsageRecord)
+
+
+_CONTEXT_WORDS = ("prompt", "context", "tokens")
+_LIMIT_WORDS = ("limit", "exceed", "max", "long", "much", "many", "reach", "over", "up", "beyond")
+
+
+def context_limit_error(text: str) -> bool:
+    """`http_agent.check_context_limit`: the error names the prompt/context/tokens and a limit."""
+    low = text.lower()
+    return any(w in low for w in _CONTEXT_WORDS) and any(w in low for w in _LIMIT_WORDS)
 
 
 def _thought(reply: str) -> str | None:
@@ -177,15 +189,19 @@ class VABEpisodeRunner:
         try:
             gen = await self.policy.generate(request)
         except AgentRuntimeError as exc:
-            st.error = f"{type(exc).__name__}: {exc}"
-            st.stop = "policy_error"
+            message = f"{type(exc).__name__}: {exc}"
+            if isinstance(exc, BackendError) and context_limit_error(str(exc)):
+                # VAB ends such a sample as "agent context limit" (a result, not a crash).
+                st.stop, st.done_message = "agent_context_limit", "agent context limit"
+            else:
+                st.error, st.stop = message, "policy_error"
             st.steps.append(
                 StepRecord(
                     episode_id=st.episode_id,
                     planner_step=len(st.turns),
                     status="policy_error",
                     prompt_sha256=digest,
-                    parse_error=st.error,
+                    parse_error=message,
                     timings=Timings(model_s=time.perf_counter() - start),
                 )
             )
