@@ -17,6 +17,7 @@ from tests.conftest import REPO
         ["benchmarks/bench_prefix.py", "--episodes", "4"],
         ["benchmarks/bench_concurrency.py", "--delay", "0.01", "--levels", "2"],
         ["benchmarks/bench_core.py", "--episodes", "6"],
+        ["benchmarks/bench_vab.py", "--episodes", "3"],
         ["benchmarks/bench_server.py", "--seconds", "1", "--connections", "4"],
     ],
     ids=lambda a: a[0],
