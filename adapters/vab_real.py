@@ -10,8 +10,8 @@ For every turn the in-container agent listens on its port; we connect and receiv
 The first turn's text starts with the task line (`Your task goal is: …` / `Your task is to get
 a …`). The container is started by the caller (`docker run … python main.py --task … --port P`,
 see `OG/container.py` / `MC/container.py`), or by this env when `launch` is given: a command
-template with `{port}` and the task fields (`{task}`, `{scene}` for OmniGibson; `{task}` for
-Minecraft), run through the shell at reset and stopped at close.
+template with `{port}`, `{max_round}` and the task fields (`{task}`, `{scene}` for OmniGibson;
+`{task}` for Minecraft), started at reset and stopped at close.
 
 The image path is the container's (`/og_logs/...`, `/minecraft_logs/...`); `image_root` maps it
 to the host directory mounted there, so the policy can read the PNG.
@@ -116,11 +116,13 @@ class RealVABEnv(gym.Env[dict[str, Any], str]):
         image_root: str | None = None,
         timeout: float = 600.0,
         tasks: list[dict[str, str]] | None = None,
+        max_rounds: int = 100,
     ) -> None:
         self.client = VABContainerClient(host, port, timeout)
         self.launch = launch
         self.image_root = image_root
         self.tasks = tasks
+        self.max_rounds = max_rounds  # `{max_round}` in the launch command
         self.action_space = spaces.Text(max_length=8192)
         self.observation_space = spaces.Dict(
             {"text": spaces.Text(max_length=65536), "image_url": spaces.Text(max_length=4096)}
@@ -150,7 +152,9 @@ class RealVABEnv(gym.Env[dict[str, Any], str]):
         fields = self.task_fields(index)
         if self.launch:
             self._stop()
-            command = self.launch.format(port=self.client.port, **fields)
+            command = self.launch.format(
+                port=self.client.port, max_round=self.max_rounds, **fields
+            )
             self._proc = subprocess.Popen(shlex.split(command))
         message = parse_message(self.client.receive())
         if message["done"] is not None:

@@ -74,6 +74,12 @@ def run_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
+        "--max-rounds",
+        type=int,
+        default=None,
+        help="VisualAgentBench: rounds per episode (the harness's --max_round, default 100)",
+    )
+    ap.add_argument(
         "--out",
         type=Path,
         default=None,
@@ -194,6 +200,16 @@ def _policy_options(
     }
 
 
+def _env_kwargs(args: argparse.Namespace, fmt: str) -> dict[str, Any]:
+    if args.max_rounds is None:
+        return {}
+    if fmt != "vab-call":
+        raise ConfigError("--max-rounds applies to VisualAgentBench envs (EB has 30 steps)")
+    if args.max_rounds < 1:
+        raise ConfigError("--max-rounds must be >= 1")
+    return {"max_rounds": args.max_rounds}
+
+
 def _description(args: argparse.Namespace, env_id: str, ids: list[str]) -> dict[str, Any]:
     return {
         "env": env_id,
@@ -202,6 +218,7 @@ def _description(args: argparse.Namespace, env_id: str, ids: list[str]) -> dict[
         "base_url": args.base_url,
         "inject_failures": args.inject_failures,
         "seed": args.seed,
+        "max_rounds": args.max_rounds,
         "split": args.split,
         "episodes": len(ids),
         "concurrency": args.concurrency,
@@ -335,6 +352,7 @@ async def _run(args: argparse.Namespace) -> int:
         concurrency=args.concurrency,
         seed=args.seed,
         resume=args.resume,
+        env_kwargs=_env_kwargs(args, info.format),
         description=_description(args, info.env_id, ids),
     )
     bar = None

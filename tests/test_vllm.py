@@ -201,3 +201,21 @@ def test_inproc_generation_honours_the_vab_reply_regex():
     assert re.fullmatch(regex, gen.text), gen.text
     parsed = parse_action(postprocess_reply(gen.text, "omnigibson"), "omnigibson")
     assert parsed.error is None and parsed.deferred_error is None
+
+
+@pytest.mark.vllm
+def test_agent_run_on_minecraft_with_the_embedded_model(tmp_path):
+    """A VAB run through the engine: multi-turn chats, the reply regex, no malformed calls."""
+    from agent_runtime.cli import run_main
+
+    out = tmp_path / "vab"
+    args = ["--env", "minecraft", "--episodes", "1", "--max-rounds", "4", "--policy", "vllm"]
+    assert run_main([*args, "--model", "smollm2", "--out", str(out), "--no-progress"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["episodes"] == 1 and summary["parse_errors"] == 0
+    assert summary["decoding"]["constrained"] is True
+    steps = [json.loads(line) for line in (out / "steps.jsonl").read_text().splitlines()]
+    assert len(steps) == 4
+    structural = ("missing_action", "malformed_call", "unknown_function", "wrong_arity")
+    assert all(s["parse_error_kind"] not in structural for s in steps), steps
+    assert steps[-1]["usage"]["prompt_tokens"] > steps[0]["usage"]["prompt_tokens"]

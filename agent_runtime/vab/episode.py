@@ -112,7 +112,8 @@ class VABEpisodeRunner:
         self.config = config
         self.seed = seed
         self.env_name = env_name
-        self.max_rounds = max_rounds
+        # The env ends the episode at its own limit; this guard only stops one that never does.
+        self.max_rounds = max(max_rounds, int(getattr(env.unwrapped, "max_rounds", 0) or 0))
 
     async def run(self, episode_id: str) -> EpisodeResult:
         started = time.perf_counter()
@@ -133,6 +134,7 @@ class VABEpisodeRunner:
                 self.known.get("objects"),
                 self.known.get("rooms"),
                 self.known.get("items"),
+                max_line=self.config.max_text_length or 600,
             )
             if self.config.schema == "constrained"
             else None
