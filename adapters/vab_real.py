@@ -152,9 +152,7 @@ class RealVABEnv(gym.Env[dict[str, Any], str]):
         fields = self.task_fields(index)
         if self.launch:
             self._stop()
-            command = self.launch.format(
-                port=self.client.port, max_round=self.max_rounds, **fields
-            )
+            command = self.launch.format(port=self.client.port, max_round=self.max_rounds, **fields)
             self._proc = subprocess.Popen(shlex.split(command))
         message = parse_message(self.client.receive())
         if message["done"] is not None:

@@ -28,6 +28,7 @@ from adapters.vab_minecraft.data import (
     strip_prefix,
 )
 from adapters.vab_minecraft.recipes import EMPTY, SLOTS, Inventory
+from agent_runtime.vab.prompting import turn_strings
 
 if TYPE_CHECKING:
     from adapters.vab_minecraft.execute_model import Run
@@ -39,19 +40,19 @@ EQUIPPED = "Successfully equipped {item}."
 TELEPORTED = "Successfully teleported."
 UNKNOWN_ERROR = "Error: Unknown error occurred. Try moving, equipping something else, and then attempting the action again."  # noqa: E501
 
-# minecraft_agent.Agent.step and core.translate_* (also prompts/vab_minecraft/turns.json).
-TASK_PREFIX = "Your task is to get a {task} in your inventory.\n"
-TURN = "Feedback on the Action: {feedback}\nYour Inventory: {inventory}\nEquipped Item: {equipment}\nLocation and Orientation: {location}\nVision Input: "  # noqa: E501
-FIRST_FEEDBACK = "No action before."
-EXECUTED = 'Your last action "{action}" has been executed.'
-NOT_EXECUTED = 'Your last action "{action}" can not be executed.'
-INVENTORY = "Now your inventory has {items}."
-INVENTORY_EMPTY = "Now your inventory has nothing."
-EQUIPMENT = "Now you hold the {item} in your hand."
-LOCATION = (
-    "Now you locate in X: {x:.2f}, Y: {y:.2f}, Z: {z:.2f}, Pitch: {pitch:.2f}, Yaw: {yaw:.2f}."  # noqa: E501
-)
-TIP = "\nTip: If you're having difficulty finding certain mobs or plants, considering teleporting to your spawn point where these resources may be available."  # noqa: E501
+# minecraft_agent.Agent.step and core.translate_*: the strings live in
+# prompts/vab_minecraft/turns.json (one source for the runtime and this simulator).
+_TURNS = turn_strings("minecraft")
+TASK_PREFIX = _TURNS["first_turn_prefix"]
+TURN = _TURNS["turn"]
+FIRST_FEEDBACK = _TURNS["first_feedback"]
+EXECUTED = _TURNS["feedback_executed"]
+NOT_EXECUTED = _TURNS["feedback_failed"]
+INVENTORY = _TURNS["inventory"]
+INVENTORY_EMPTY = _TURNS["inventory_empty"]
+EQUIPMENT = _TURNS["equipment"]
+LOCATION = _TURNS["location"]
+TIP = _TURNS["tip"]
 
 # craft_agent._look_down turns the camera by +88 twice; MC clamps the pitch at 90.
 LOOK_DOWN_PITCH = 90.0

@@ -36,6 +36,7 @@ from adapters.vab_omnigibson.scene import build_scene
 from adapters.vab_omnigibson.sim import OmniGibsonSim
 from agent_runtime.envs import parse_episode_id
 from agent_runtime.vab.calls import parse_action
+from agent_runtime.vab.prompting import turn_strings
 
 MAX_ROUNDS = 100  # OG/container.py: --max_round 100
 SUCCESS = "task completed successfully"
@@ -49,25 +50,28 @@ def rooms_line(rooms: list[str]) -> str:
     return ", ".join(rooms) + "." if rooms else "None."
 
 
+# OGS/agent.py::step, OGS/utils/server.py::step; the strings live in
+# prompts/vab_omnigibson/turns.json (one source for the runtime and this simulator).
+_TURNS = turn_strings("omnigibson")
+
+
 def turn_text(feedback: str, held: str | None, room: str) -> str:
     """OGS/agent.py::step's prompt; the image follows `Vision Input: `."""
     at_hand = "None." if held is None else f"{held}."
-    return (
-        f"Action Feedback: {feedback}\nAt Hand Object: {at_hand}\n"
-        f"Current Room: {room}.\nVision Input: "
+    return _TURNS["turn"].format(
+        action_feedback=feedback, at_hand_object=at_hand, current_room=room
     )
 
 
 def first_turn_prefix(task_goal: str, rooms: list[str]) -> str:
     """OGS/utils/server.py::step, first turn only."""
-    return (
-        f"Your task goal is: {task_goal}\n"
-        f"The reachable rooms during the task are: {rooms_line(rooms)}\n"
+    return _TURNS["first_turn_prefix"].format(
+        task_goal=task_goal, reachable_rooms=rooms_line(rooms)
     )
 
 
 def feedback_line(action: str, msg: str) -> str:
-    return f'The last action is `{action}`, the feedback is "{msg}".'
+    return _TURNS["feedback"].format(action=action, message=msg)
 
 
 class OmniGibsonEnv(gym.Env[dict[str, str], str]):
@@ -127,7 +131,7 @@ class OmniGibsonEnv(gym.Env[dict[str, str], str]):
         reward = self.potential()
         self._reset_history(reward)
         self._text = first_turn_prefix(self.instruction, self.sim.rooms) + turn_text(
-            "None actions before.", self.sim.held_name(), self.sim.robot.room
+            _TURNS["first_feedback"], self.sim.held_name(), self.sim.robot.room
         )
         info = {
             "instruction": self.instruction,
