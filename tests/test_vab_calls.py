@@ -300,3 +300,13 @@ def test_reply_regex_samples_parse(tmp_path) -> None:
 
 def test_extract_action_none() -> None:
     assert extract_action("nothing", "minecraft") == "None ACTION."
+
+
+def test_a_local_image_is_sent_as_real_base64(tmp_path) -> None:
+    import base64
+
+    png = tmp_path / "001.png"
+    png.write_bytes(b"\x89PNG\r\n\x1a\nfake")
+    msgs = VABPromptBuilder("omnigibson").messages([], "Vision Input: ", image_url=str(png))
+    url = msgs[-1]["content"][1]["image_url"]["url"]
+    assert url == "data:image/png;base64," + base64.b64encode(png.read_bytes()).decode()

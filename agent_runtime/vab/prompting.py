@@ -13,9 +13,11 @@ exactly as an image would be.
 
 from __future__ import annotations
 
+import base64
 import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from agent_runtime.resources import read_json, read_text
@@ -48,9 +50,16 @@ def _dir(env: str) -> str:
 
 
 def image_part(url: str) -> dict[str, Any]:
-    # The harness sends `data:image/png;base64,<PATH>`; a real data URL or http URL is passed on.
+    """The image as the model receives it. The harness stores `data:image/png;base64,<PATH>` in
+    its history and its openai-chat agent reads the file into a real base64 data URL before
+    sending (`replace_image_url`); a local PNG is read the same way here. Data, http(s) and
+    file URLs pass through; a path that does not exist keeps the harness's stored form."""
     if not url.startswith(("data:", "http://", "https://", "file://")):
-        url = f"data:image/png;base64,{url}"
+        path = Path(url)
+        if path.is_file():
+            url = "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode()
+        else:
+            url = f"data:image/png;base64,{url}"
     return {"type": "image_url", "image_url": {"url": url, "detail": "high"}}
 
 
