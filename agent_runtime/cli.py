@@ -246,7 +246,9 @@ def _decoding_line(summary: dict[str, Any]) -> str:
     verified = backend.get("constrained_verified")
     check = " (verified by the start-up probe)" if verified else ""
     model = f", model {backend['model']}" if backend.get("model") else ""
-    if d.get("constrained"):
+    if d.get("constrained") and d.get("format") == "vab-call":
+        decoding = "constrained by the VAB reply regex"
+    elif d.get("constrained"):
         decoding = f"constrained by the per-episode schema{check}"
     else:
         decoding = f"{d.get('schema', '?')} schema"

@@ -111,6 +111,7 @@ async def run_episodes(
     summary["decoding"] = {
         "schema": config.episode.schema,
         "constrained": config.episode.schema == "constrained",
+        "format": info.format,
     }
     results.write_summary(summary)
     return RunOutcome(summary, records, skipped=len(config.episode_ids) - len(todo), ran=len(todo))

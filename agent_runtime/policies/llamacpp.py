@@ -9,6 +9,7 @@ uses. One thread by default: its OpenMP threads collapse under CPU contention.
 from __future__ import annotations
 
 import asyncio
+import logging
 from typing import Any
 
 from agent_runtime.errors import BackendError, MissingDependency
@@ -26,6 +27,7 @@ class LlamaCppPolicy:
         self._llm: Any = None
         self._lock = asyncio.Lock()
         self._previous: list[int] = []  # token ids of the previous request's messages
+        self._warned_regex = False
         self.name = f"llamacpp({model})"
 
     def _load(self) -> Any:
@@ -70,6 +72,13 @@ class LlamaCppPolicy:
         return result
 
     async def generate(self, request: GenerationRequest) -> Generation:
+        if request.response_regex is not None and not self._warned_regex:
+            # llama.cpp constrains by GBNF grammars / JSON schemas only; the VAB reply regex is
+            # not translated, so VAB decoding through this backend is unconstrained.
+            logging.getLogger(__name__).warning(
+                "llama.cpp cannot enforce the VAB reply regex; decoding is unconstrained"
+            )
+            self._warned_regex = True
         async with self._lock:  # one Llama object is not safe to share between threads
             if self._llm is None:
                 self._llm = await asyncio.to_thread(self._load)
