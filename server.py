@@ -54,10 +54,18 @@ from agent_runtime.wire import (
     SessionCreate,
     SessionCreated,
     SessionView,
+    VABActRequest,
+    VABActResponse,
 )
 
 access_log = logging.getLogger("agent_runtime.access")
-MODEL_ROUTES = {"/act", "/sessions/{session_id}/act", "/v1/chat/completions"}
+MODEL_ROUTES = {
+    "/act",
+    "/sessions/{session_id}/act",
+    "/v1/chat/completions",
+    "/vab/act",
+    "/vab/generate",
+}
 
 
 @dataclass
@@ -261,6 +269,10 @@ def create_app(settings: ServerSettings | None = None, policy: Policy | None = N
     @app.post("/act", dependencies=guarded, response_model=ActResponse)
     async def act(body: ActRequest, request: Request) -> ActResponse:
         return await service(request).act(body)
+
+    @app.post("/vab/act", dependencies=guarded, response_model=VABActResponse)
+    async def vab_act(body: VABActRequest, request: Request) -> VABActResponse:
+        return await service(request).vab_act(body)
 
     @app.post("/sessions", dependencies=guarded, response_model=SessionCreated, status_code=201)
     async def create_session(body: SessionCreate, request: Request) -> SessionCreated:

@@ -47,6 +47,9 @@ from agent_runtime.wire import (
     SessionCreated,
     SessionView,
     TimingsOut,
+    VABActRequest,
+    VABActResponse,
+    VABCall,
 )
 
 
@@ -395,6 +398,76 @@ class PolicyService:
                 for name in self.settings.served_model_names
             ],
         }
+
+    async def vab_act(self, req: VABActRequest) -> VABActResponse:
+        """One VAB turn: the harness's chat from the caller's turns, the model's reply
+        post-processed and its call validated (scene-free checks, the harness's messages)."""
+        from agent_runtime.vab.calls import parse_action, postprocess_reply
+        from agent_runtime.vab.grammar import reply_regex
+        from agent_runtime.vab.prompting import VABPromptBuilder, VABTurn
+
+        env = {"VAB-OmniGibson-v0": "omnigibson", "VAB-Minecraft-v0": "minecraft"}.get(
+            resolve_env(req.env).env_id.replace("-Real", "")
+        )
+        if env is None:
+            raise BadRequest(f"{req.env!r} is not a VisualAgentBench env (omnigibson, minecraft)")
+        start = time.perf_counter()
+        obs = req.observation
+        image = image_data_url(obs.image, self.settings.max_image_bytes)
+        turns = [VABTurn(t.user_text, t.reply) for t in req.turns]
+        messages = VABPromptBuilder(env).messages(turns, obs.text, image, obs.scene)
+        o = req.options
+        regex = (
+            reply_regex(env, o.objects, o.rooms, o.items, max_line=o.max_text_length)
+            if o.constrained
+            else None
+        )
+        known = {
+            k: v for k, v in (("objects", o.objects), ("rooms", o.rooms), ("items", o.items)) if v
+        }
+        context = PolicyContext(
+            f"vab-{next(self._calls)}",
+            "",
+            ActionSpace(()),
+            (),
+            len(turns),
+            image is None,
+            vab_env=env,
+            known=known,
+        )
+        render_s = time.perf_counter() - start
+        model_start = time.perf_counter()
+        generation = await self.policy.generate(
+            GenerationRequest(
+                messages,
+                None,
+                temperature=o.temperature,
+                max_tokens=o.max_tokens,
+                context=context,
+                response_regex=regex,
+            )
+        )
+        model_s = time.perf_counter() - model_start
+        self.metrics.model_seconds.inc(model_s)
+        parse_start = time.perf_counter()
+        reply = postprocess_reply(generation.text, env)
+        pa = parse_action(reply, env)
+        usage = generation.usage
+        return VABActResponse(
+            reply=reply,
+            call=VABCall(name=pa.name, args=list(pa.args), action=pa.action)
+            if pa.name is not None and pa.ok
+            else None,
+            error=pa.error,
+            error_kind=pa.kind,
+            deferred_error=pa.deferred_error,
+            terminate=pa.terminate,
+            raw_text=generation.text,
+            usage=UsageRecord(**usage.__dict__) if usage else None,
+            timings=TimingsOut(
+                model_s=model_s, runtime_s=render_s + time.perf_counter() - parse_start
+            ),
+        )
 
     async def prompt_string_completion(
         self, prompt: str, image: bytes | None, model: str | None = None

@@ -163,3 +163,58 @@ class ChatCompletionBody(BaseModel):
     temperature: float | None = Field(None, ge=0.0, le=2.0)
     max_tokens: int | None = Field(None, ge=1)
     stream: bool = False
+
+
+# -- VisualAgentBench: one validated call per turn ---------------------------------------------
+
+
+class VABTurnIn(_Strict):
+    """One finished round: the env's turn text and the reply the agent gave (as sent)."""
+
+    user_text: str
+    reply: str
+
+
+class VABObservation(_Strict):
+    text: str = Field(description="the env's turn text, e.g. 'Action Feedback: ...Vision Input: '")
+    image: str | None = Field(None, description="PNG as base64 or a data URL")
+    scene: str | None = Field(None, description="a text stand-in for the image (symbolic envs)")
+
+
+class VABOptions(_Strict):
+    constrained: bool = Field(False, description="send the reply regex (backends that support it)")
+    objects: list[str] | None = Field(None, description="OmniGibson object ids for the regex")
+    rooms: list[str] | None = Field(None, description="OmniGibson rooms for the regex")
+    items: list[str] | None = Field(None, description="Minecraft item names for the regex")
+    max_text_length: int = Field(600, ge=1, le=4000)
+    temperature: float = Field(0.0, ge=0.0, le=2.0)
+    max_tokens: int = Field(512, ge=1, le=32768)
+
+
+class VABActRequest(_Strict):
+    env: str = Field(description="omnigibson | minecraft (or their VAB-*-v0 ids)")
+    turns: list[VABTurnIn] = Field(default_factory=list)
+    observation: VABObservation
+    options: VABOptions = Field(default_factory=VABOptions)
+
+
+class VABCall(BaseModel):
+    name: str
+    args: list[Any]
+    action: str = Field(description="the call as the harness echoes it back")
+
+
+class VABActResponse(BaseModel):
+    reply: str = Field(
+        description="the reply post-processed as the harness does; send it to the env"
+    )
+    call: VABCall | None
+    error: str | None = Field(None, description="the harness's message when it rejects the call")
+    error_kind: str | None = None
+    deferred_error: str | None = Field(
+        None, description="OmniGibson's arity message, raised after object resolution"
+    )
+    terminate: bool = False
+    raw_text: str
+    usage: UsageRecord | None = None
+    timings: TimingsOut

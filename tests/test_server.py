@@ -523,3 +523,51 @@ def test_prompt_string_truncates_like_the_harness():
     parsed = prompt_string.parse(prompt, "data:image/png;base64,AAAA")
     assert parsed[0]["role"] == "system" and parsed[-1]["content"][0]["text"] == "now"
     assert all(prompt_string.TRUNCATED not in str(m["content"]) for m in parsed)
+
+
+def test_vab_act_returns_a_validated_call():
+    """/vab/act: the caller's turns and observation in, the harness's reply and call out."""
+    from agent_runtime.policies.base import Generation
+
+    class Fixed:
+        name = "fixed"
+
+        def __init__(self, text):
+            self.text, self.requests = text, []
+
+        async def generate(self, request):
+            self.requests.append(request)
+            return Generation(text=self.text)
+
+        async def aclose(self):
+            return None
+
+    body = {
+        "env": "minecraft",
+        "turns": [
+            {
+                "user_text": "Feedback on the Action: No action before.\nVision Input: ",
+                "reply": 'ACTION: look_up("stick")',
+            }
+        ],
+        "observation": {"text": "Feedback on the Action: x\nVision Input: ", "scene": "plains"},
+        "options": {"constrained": True, "items": ["stick", "oak_planks"]},
+    }
+    policy = Fixed(
+        'OBSERVATION: a\nTHOUGHT: 1. planks\n\n2. sticks\n3. x\nACTION: craft("Stick", 4)'
+    )
+    with client(policy) as c:
+        r = c.post("/vab/act", json=body)
+        assert r.status_code == 200, r.text
+        out = r.json()
+        assert out["call"] == {"name": "craft", "args": ["stick", 4], "action": 'craft("Stick", 4)'}
+        assert out["reply"].count("\n") == 3  # the THOUGHT truncation kept two plan lines
+        req = policy.requests[0]
+        assert req.response_regex is not None and "oak_planks" in req.response_regex
+        assert req.messages[1]["content"][0]["text"].endswith("Vision Input: Omitted.\n")
+        assert req.messages[-1]["content"][0]["text"].endswith("Vision Input: plains\n")
+        policy.text = "I would craft a stick"
+        bad = c.post("/vab/act", json=body).json()
+        assert bad["call"] is None and bad["error_kind"] == "missing_action"
+        assert c.post("/vab/act", json={**body, "env": "habitat"}).status_code == 400
+        assert c.post("/vab/act", json={**body, "extra": 1}).status_code == 422
