@@ -52,6 +52,8 @@ def test_invalid_outputs_are_counted_and_the_next_turn_shows_the_feedback() -> N
     assert [s.status for s in steps] == ["invalid_output", "invalid_output", "ok"]
     assert [s.parse_error_kind for s in steps[:2]] == ["missing_action", "unknown_function"]
     assert rec.planner_output_error == 1 and rec.action_outcomes == [False, False, True]
+    # EmbodiedBench's accounting: invalid = failed calls + rejected replies.
+    assert (rec.num_invalid_actions, rec.failed_actions) == (2, 0)
     # The second request shows the first turn text-only with "Omitted." and the harness's feedback.
     second = policy.requests[1].messages
     assert second[1]["content"][0]["text"].endswith("Vision Input: Omitted.\n")

@@ -288,7 +288,8 @@ class VABEpisodeRunner:
             subgoal_reward=st.reward - st.initial_reward,
             stop_reason=st.stop or "unknown",
             episode_elapsed_seconds=time.perf_counter() - started,
-            failed_actions=st.failed,
+            # As in EmbodiedBench's terms: invalid = failed calls + rejected replies.
+            failed_actions=st.failed - st.invalid_outputs,
             injected_failures=st.injected,
             env=self.env_name,
             policy=self.policy.name,
