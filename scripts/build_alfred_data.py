@@ -11,14 +11,13 @@ plan), `eb_alfred/layouts/FloorPlanN-{objects,openable}.json` and
 
 from __future__ import annotations
 
-import argparse
 import json
 import re
 import sys
 from pathlib import Path
 from typing import Any
 
-from datafile import write_or_check
+from datafile import build_args, write_or_check
 
 from agent_runtime.envs import ALFRED_SPLITS
 
@@ -176,10 +175,7 @@ def render(data: dict[str, Any]) -> str:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--shared", type=Path, default=ROOT.parent / "shared" / "data")
-    ap.add_argument("--check", action="store_true")
-    args = ap.parse_args()
+    args = build_args(__doc__)
     return write_or_check(OUT, render(build(args.shared)), args.check)
 
 

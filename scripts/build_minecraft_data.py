@@ -13,14 +13,13 @@ spawn points of the biomes the tasks use) and `skill.json` (STEVE-1 prompts per 
 
 from __future__ import annotations
 
-import argparse
 import json
 import re
 import sys
 from pathlib import Path
 from typing import Any
 
-from datafile import write_or_check
+from datafile import build_args, write_or_check
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "adapters" / "vab_minecraft" / "data"
@@ -193,10 +192,7 @@ def render(data: dict[str, Any]) -> str:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--shared", type=Path, default=ROOT.parent / "shared" / "data")
-    ap.add_argument("--check", action="store_true")
-    args = ap.parse_args()
+    args = build_args(__doc__)
     recipe_data, task_data = build(args.shared)
     if not args.check:
         OUT.mkdir(parents=True, exist_ok=True)

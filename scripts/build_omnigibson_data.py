@@ -10,14 +10,13 @@ non-zero when the committed file differs from a fresh build.
 
 from __future__ import annotations
 
-import argparse
 import ast
 import json
 import sys
 from pathlib import Path
 from typing import Any
 
-from datafile import write_or_check
+from datafile import build_args, render, write_or_check
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "adapters" / "vab_omnigibson" / "data" / "omnigibson.json"
@@ -123,15 +122,8 @@ def build(shared: Path) -> dict[str, Any]:
     }
 
 
-def render(data: dict[str, Any]) -> str:
-    return json.dumps(data, indent=1, ensure_ascii=False, sort_keys=False) + "\n"
-
-
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--shared", type=Path, default=ROOT.parent / "shared" / "data")
-    ap.add_argument("--check", action="store_true")
-    args = ap.parse_args()
+    args = build_args(__doc__)
     OUT.parent.mkdir(parents=True, exist_ok=True)
     return write_or_check(OUT, render(build(args.shared)), args.check)
 

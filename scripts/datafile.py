@@ -2,7 +2,24 @@
 
 from __future__ import annotations
 
+import argparse
+import json
 from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def build_args(doc: str | None) -> argparse.Namespace:
+    """The build scripts' options: `--shared DIR` (default ../shared/data) and `--check`."""
+    ap = argparse.ArgumentParser(description=doc)
+    ap.add_argument("--shared", type=Path, default=ROOT.parent / "shared" / "data")
+    ap.add_argument("--check", action="store_true")
+    return ap.parse_args()
+
+
+def render(data: dict[str, Any]) -> str:
+    return json.dumps(data, indent=1, ensure_ascii=False, sort_keys=False) + "\n"
 
 
 def write_or_check(out: Path, text: str, check: bool) -> int:

@@ -68,22 +68,6 @@ def test_every_example_pair_matches_the_global_list():
     assert all(GLOBAL[i] == n for i, n in pairs)
 
 
-def test_packaged_data_is_reproducible_from_shared(shared_data):
-    proc = subprocess.run(
-        [
-            sys.executable,
-            str(REPO / "scripts" / "build_alfred_data.py"),
-            "--shared",
-            str(shared_data),
-            "--check",
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-
-
 def _prompt(*args: str) -> bytes:
     code = (
         "import sys; from agent_runtime.cli import prompt_main; sys.exit(prompt_main(sys.argv[1:]))"

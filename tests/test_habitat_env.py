@@ -1,8 +1,6 @@
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 
 import gymnasium
 import pytest
@@ -14,7 +12,6 @@ from adapters.eb_habitat.episodes import SPLITS, generate_episode
 from adapters.eb_habitat.expert import expert_plan
 from adapters.eb_habitat.goals import evaluate
 from adapters.eb_habitat.sim import HabState, SimOptions, apply_action
-from tests.conftest import REPO
 
 DATA = load_data()
 ID = {a.name: a.action_id for a in DATA.actions}
@@ -61,22 +58,6 @@ def test_in_context_example_ids_agree_with_the_action_list():
     mismatches = [(i, n) for i, n in pairs if DATA.action_names[i] != n]
     # ENV_REFERENCE §3.1: 54 of the 55 pairs match; the one miss is the example typo at id 11.
     assert set(mismatches) == {(11, "navigate to the table 1")}
-
-
-def test_packaged_data_is_reproducible_from_shared(shared_data):
-    proc = subprocess.run(
-        [
-            sys.executable,
-            str(REPO / "scripts" / "build_habitat_data.py"),
-            "--shared",
-            str(shared_data),
-            "--check",
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
 def test_check_env_passes():

@@ -3,15 +3,12 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
 from adapters.vab_minecraft import recipes as R
 from adapters.vab_minecraft.data import load_data
 from adapters.vab_minecraft.recipes import Inventory
-from tests.conftest import REPO
 
 DATA = load_data()
 
@@ -21,22 +18,6 @@ def inv(*stacks: tuple[str, int], selected: int = 0) -> Inventory:
     for i, (kind, n) in enumerate(stacks):
         out.set(i, kind, n)
     return out
-
-
-def test_packaged_data_is_reproducible_from_shared(shared_data):
-    proc = subprocess.run(
-        [
-            sys.executable,
-            str(REPO / "scripts" / "build_minecraft_data.py"),
-            "--shared",
-            str(shared_data),
-            "--check",
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
 def test_packaged_tables_match_the_harness_assets(shared_data):

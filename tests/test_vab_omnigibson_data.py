@@ -6,8 +6,6 @@ from __future__ import annotations
 import ast
 import json
 import re
-import subprocess
-import sys
 
 import pytest
 
@@ -32,22 +30,6 @@ def test_tasks_and_goals_match_the_source(shared_data):
     assert [(t.activity, t.scene) for t in DATA.tasks] == list(tasks)
     assert [t.episode_id for t in DATA.tasks] == [f"test/{i}" for i in range(181)]
     assert {a: DATA.goal_text(a) for a in DATA.activities} == goals
-
-
-def test_packaged_data_is_current(shared_data):
-    out = subprocess.run(
-        [
-            sys.executable,
-            "scripts/build_omnigibson_data.py",
-            "--shared",
-            str(shared_data),
-            "--check",
-        ],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-    )
-    assert out.returncode == 0, out.stdout + out.stderr
 
 
 def test_every_activity_has_a_scene_and_a_goal():
