@@ -79,21 +79,28 @@ def _append(path: Path, lines: list[str]) -> None:
         os.fsync(fh.fileno())
 
 
+def trajectory_summary(episode_id: str, split: str, steps: int, success: bool) -> dict[str, Any]:
+    """The episode line of a synthesis run; an unsuccessful expert trajectory is skipped."""
+    summary: dict[str, Any] = {
+        "episode_id": episode_id,
+        "split": split,
+        "steps": steps,
+        "expert_success": success,
+        "failures": 0,
+    }
+    if not success or not steps:
+        summary["skipped"] = "expert trajectory did not succeed"
+    return summary
+
+
 async def synthesize_episode(
     config: SynthConfig, episode_id: str, annotator: Annotator, injector: Injector
 ) -> tuple[dict[str, Any], list[Example], Rejections]:
     family = resolve_env(config.env).prompt_family
     rejections = Rejections()
     traj = await asyncio.to_thread(collect, config.env, episode_id, config.seed, config.source)
-    summary: dict[str, Any] = {
-        "episode_id": episode_id,
-        "split": traj.split,
-        "steps": len(traj.steps),
-        "expert_success": traj.success,
-        "failures": 0,
-    }
-    if not traj.success or not traj.steps:
-        summary["skipped"] = "expert trajectory did not succeed"
+    summary = trajectory_summary(episode_id, traj.split, len(traj.steps), traj.success)
+    if "skipped" in summary:
         return summary, [], rejections
     examples = [
         success_example(traj, t, await annotator.expert(traj, t, rejections), family)

@@ -28,6 +28,7 @@ from agent_runtime.policies.base import GenerationRequest, Policy
 from agent_runtime.synth import vab_prompts
 from agent_runtime.synth.annotate import Rejections
 from agent_runtime.synth.examples import Example
+from agent_runtime.synth.pipeline import trajectory_summary
 from agent_runtime.taxonomy import load_rules
 from agent_runtime.vab.calls import parse_action, postprocess_reply
 from agent_runtime.vab.prompting import VABPromptBuilder, VABTurn
@@ -350,15 +351,8 @@ async def synthesize_vab_episode(
 ) -> tuple[dict[str, Any], list[Example], Rejections]:
     rejections = Rejections()
     traj = await asyncio.to_thread(collect, config.env, episode_id, config.seed)
-    summary: dict[str, Any] = {
-        "episode_id": episode_id,
-        "split": traj.split,
-        "steps": len(traj.steps),
-        "expert_success": traj.success,
-        "failures": 0,
-    }
-    if not traj.success or not traj.steps:
-        summary["skipped"] = "expert trajectory did not succeed"
+    summary = trajectory_summary(episode_id, traj.split, len(traj.steps), traj.success)
+    if "skipped" in summary:
         return summary, [], rejections
     builder = VABPromptBuilder(traj.vab_env)
     thoughts = [await annotator.expert(traj, t, rejections) for t in range(len(traj.steps))]
