@@ -26,6 +26,7 @@ from tests.conftest import REPO
     ],
     ids=lambda a: a[0],
 )
+@pytest.mark.slow
 def test_benchmark_runs(args):
     proc = subprocess.run(
         [sys.executable, *args], cwd=REPO, capture_output=True, text=True, timeout=120

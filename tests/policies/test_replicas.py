@@ -143,6 +143,7 @@ def test_an_unhealthy_replica_is_taken_out_and_comes_back():
         asyncio.run(go())
 
 
+@pytest.mark.slow
 def test_5xx_takes_a_replica_out_429_does_not():
     with (
         FakeOpenAIServer(faults=lambda n: "503" if n == 2 else "ok") as a,

@@ -456,6 +456,7 @@ EPISODES = [
 ]
 
 
+@pytest.mark.slow
 def test_all_300_episodes_solved_by_the_expert_and_by_the_records_own_plan():
     expert_fail, replay_fail = [], []
     for split, i in EPISODES:

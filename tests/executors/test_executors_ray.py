@@ -12,7 +12,7 @@ from agent_runtime.cli import run_main
 from agent_runtime.executors import EnvFactory
 from agent_runtime.executors.pool import WorkerExecutor
 from agent_runtime.executors.ray_backend import RayBackend
-from tests.executor_checks import (
+from tests.executors.executor_checks import (
     KillingExpert,
     config,
     episodes,

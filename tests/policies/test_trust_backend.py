@@ -255,6 +255,7 @@ def test_a_key_refused_mid_run_stops_new_episodes_and_exits_1(tmp_path, capsys):
 
 
 # -- a run against a flaky backend ---------------------------------------------------------------
+@pytest.mark.slow
 def test_ten_habitat_episodes_finish_against_a_server_that_misbehaves_in_every_way(tmp_path):
     """500, 429, a hang, cut-off JSON, empty choices and dropped connections, interleaved with
     good answers: every episode finishes and the exit code is 0."""

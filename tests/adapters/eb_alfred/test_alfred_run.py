@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from agent_runtime.cli import run_main
 from tests.conftest import read_jsonl
 
@@ -12,6 +14,7 @@ def _summary(out):
     return json.loads((out / "summary.json").read_text())
 
 
+@pytest.mark.slow
 def test_expert_random_and_injected_runs_on_all_300(tmp_path):
     out = tmp_path / "expert"
     assert (

@@ -18,7 +18,7 @@ from agent_runtime.executors.pool import WorkerExecutor
 from agent_runtime.executors.process import ProcessBackend
 from agent_runtime.executors.ray_backend import actor_options, capacity
 from agent_runtime.options import RunOptions
-from tests.executor_checks import (
+from tests.executors.executor_checks import (
     KillingExpert,
     config,
     episodes,
@@ -131,6 +131,7 @@ def test_worker_death_after_steps_keeps_them_unfinished(tmp_path, async_habitat)
     assert outcome.summary["episodes"] == base["episodes"] == 20
 
 
+@pytest.mark.slow
 def test_hung_worker_is_replaced(tmp_path, async_habitat):
     out = tmp_path / "hang"
     marker = tmp_path / "hung-once"
@@ -210,6 +211,7 @@ def _cli(*args: str) -> int:
     return run_main([*args, "--no-progress", "--no-report"])
 
 
+@pytest.mark.slow
 def test_agent_run_process_executor_and_resume(tmp_path, capsys):
     a, p = tmp_path / "a", tmp_path / "p"
     assert _cli("--episodes", "12", "--seed", "3", "--out", str(a)) == 0

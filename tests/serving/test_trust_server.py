@@ -78,6 +78,7 @@ def test_a_real_eb_env_without_actions_is_refused_without_building_it():
         assert ok.status_code == 200
 
 
+@pytest.mark.slow
 def test_health_answers_while_model_requests_are_in_flight():
     app = create_app(ServerSettings(access_log=False), policy=Slow(2.0))
     with serve(app) as base:
