@@ -1,26 +1,29 @@
-"""Benchmark adapters: gymnasium environments registered by string id.
+"""Benchmark adapters: gymnasium environments, one sub-package per benchmark.
 
-Importing this package registers the ids; no simulator is imported until an env is made.
+Each sub-package's `__init__` declares its envs (`ENVS`, a tuple of `agent_runtime.envinfo.
+EnvInfo`) and imports nothing heavy. Importing this package gathers them and registers every id
+with gymnasium (`gymnasium.make("EB-Habitat-v0")` then works); no simulator is imported until an
+env is made.
 """
 
 from __future__ import annotations
 
-import gymnasium
+import importlib
+import pkgutil
 
-_ENVS = {
-    "EB-Habitat-v0": "agent_runtime.adapters.eb_habitat.env:HabitatEnv",
-    "EB-Habitat-Real-v0": "agent_runtime.adapters.eb_habitat.real:RealHabitatEnv",
-    "EB-Alfred-v0": "agent_runtime.adapters.eb_alfred.env:AlfredEnv",
-    "EB-Alfred-Real-v0": "agent_runtime.adapters.eb_alfred.real:RealAlfredEnv",
-    "VAB-OmniGibson-v0": "agent_runtime.adapters.vab_omnigibson.env:OmniGibsonEnv",
-    "VAB-Minecraft-v0": "agent_runtime.adapters.vab_minecraft.env:MinecraftEnv",
-    "VAB-OmniGibson-Real-v0": "agent_runtime.adapters.vab_real:RealOmniGibsonEnv",
-    "VAB-Minecraft-Real-v0": "agent_runtime.adapters.vab_real:RealMinecraftEnv",
-}
+from agent_runtime.envinfo import EnvInfo
 
-for _env_id, _entry in _ENVS.items():
-    if _env_id not in gymnasium.registry:
-        # Each env enforces its benchmark's limits itself (EB: 30 steps / 10 invalid; VAB: rounds).
-        gymnasium.register(id=_env_id, entry_point=_entry, disable_env_checker=True)
 
-REGISTERED_IDS = tuple(_ENVS)
+def _gather() -> tuple[EnvInfo, ...]:
+    found: list[EnvInfo] = []
+    for sub in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
+        if sub.ispkg:
+            found.extend(getattr(importlib.import_module(f"{__name__}.{sub.name}"), "ENVS", ()))
+    return tuple(found)
+
+
+ENVS = _gather()
+for _info in ENVS:
+    _info.register()
+
+REGISTERED_IDS = tuple(info.env_id for info in ENVS)

@@ -1,108 +1,110 @@
 """Environment names the CLI accepts, resolved to gymnasium ids without importing adapters here.
 
-Adapters register themselves when their package is imported; `make_env` imports the named
-module at call time and then asks gymnasium for the id, so the core never imports an adapter
-at module level.
+The table is collected on first use from every adapter package's `ENVS` (light `__init__`
+modules: no simulator is imported; `agent_runtime.adapters` gathers them) and from installed
+plugins' `infuser_runtime.envs` entry points (each a sequence of `EnvInfo`), so adding a
+benchmark touches its own folder only. `make_env` imports the env's module and registers its
+entry point with gymnasium at call time, so the core never imports an adapter at module level.
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
 import inspect
 import json
-from dataclasses import dataclass
+from collections.abc import Iterator, MutableMapping
 from typing import Any
 
 import gymnasium
 from gymnasium.envs.registration import load_env_creator
 
+from agent_runtime.envinfo import EnvInfo
 from agent_runtime.errors import ConfigError, UnknownEnvironment
-from agent_runtime.formats.names import JSON_PLAN, VAB_CALL
 
-HABITAT_SPLITS = (
-    "base",
-    "common_sense",
-    "complex_instruction",
-    "spatial_relationship",
-    "visual_appearance",
-    "long_horizon",
-)
+__all__ = [
+    "ENVS",
+    "EnvInfo",
+    "PLUGIN_GROUP",
+    "available_episodes",
+    "check_env_kwargs",
+    "check_episode_id",
+    "episode_ids",
+    "known_names",
+    "make_env",
+    "parse_episode_id",
+    "resolve_env",
+]
 
-
-@dataclass(frozen=True)
-class EnvInfo:
-    env_id: str
-    module: str
-    prompt_family: str
-    splits: tuple[str, ...]
-    episodes_per_split: int
-    # The plan format the env speaks: a key of the format registry (agent_runtime.formats).
-    format: str = JSON_PLAN
+PLUGIN_GROUP = "infuser_runtime.envs"
 
 
-ALFRED_SPLITS = (
-    "base",
-    "common_sense",
-    "complex_instruction",
-    "spatial",
-    "visual_appearance",
-    "long_horizon",
-)
+def _discover() -> Iterator[EnvInfo]:
+    from agent_runtime.adapters import ENVS as in_tree
 
-ENVS: dict[str, EnvInfo] = {
-    "EB-Habitat-v0": EnvInfo(
-        "EB-Habitat-v0", "agent_runtime.adapters", "eb_habitat", HABITAT_SPLITS, 50
-    ),
-    "EB-Habitat-Real-v0": EnvInfo(
-        "EB-Habitat-Real-v0", "agent_runtime.adapters", "eb_habitat", HABITAT_SPLITS, 50
-    ),
-}
-ENVS["EB-Alfred-v0"] = EnvInfo(
-    "EB-Alfred-v0", "agent_runtime.adapters", "eb_alfred", ALFRED_SPLITS, 50
-)
-ENVS["EB-Alfred-Real-v0"] = EnvInfo(
-    "EB-Alfred-Real-v0", "agent_runtime.adapters", "eb_alfred", ALFRED_SPLITS, 50
-)
-# VisualAgentBench: one test set each (OGS/task/tasks.txt: 181; formated_tasks_v1.3.json: 116).
-ENVS["VAB-OmniGibson-v0"] = EnvInfo(
-    "VAB-OmniGibson-v0", "agent_runtime.adapters", "vab_omnigibson", ("test",), 181, VAB_CALL
-)
-ENVS["VAB-Minecraft-v0"] = EnvInfo(
-    "VAB-Minecraft-v0", "agent_runtime.adapters", "vab_minecraft", ("test",), 116, VAB_CALL
-)
-ENVS["VAB-OmniGibson-Real-v0"] = EnvInfo(
-    "VAB-OmniGibson-Real-v0", "agent_runtime.adapters", "vab_omnigibson", ("test",), 181, VAB_CALL
-)
-ENVS["VAB-Minecraft-Real-v0"] = EnvInfo(
-    "VAB-Minecraft-Real-v0", "agent_runtime.adapters", "vab_minecraft", ("test",), 116, VAB_CALL
-)
-ALIASES: dict[str, str] = {
-    "omnigibson": "VAB-OmniGibson-v0",
-    "minecraft": "VAB-Minecraft-v0",
-    "omnigibson-real": "VAB-OmniGibson-Real-v0",
-    "minecraft-real": "VAB-Minecraft-Real-v0",
-    "habitat": "EB-Habitat-v0",
-    "habitat-real": "EB-Habitat-Real-v0",
-    "alfred": "EB-Alfred-v0",
-    "alfred-real": "EB-Alfred-Real-v0",
-}
+    yield from in_tree
+    for entry in importlib.metadata.entry_points(group=PLUGIN_GROUP):
+        yield from entry.load()
+
+
+class _EnvTable(MutableMapping[str, EnvInfo]):
+    """Env id -> EnvInfo, filled from the adapters on first use."""
+
+    def __init__(self) -> None:
+        self._data: dict[str, EnvInfo] | None = None
+
+    def _table(self) -> dict[str, EnvInfo]:
+        if self._data is None:
+            self._data = {info.env_id: info for info in _discover()}
+        return self._data
+
+    def __getitem__(self, key: str) -> EnvInfo:
+        return self._table()[key]
+
+    def __setitem__(self, key: str, value: EnvInfo) -> None:
+        self._table()[key] = value
+
+    def __delitem__(self, key: str) -> None:
+        del self._table()[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._table())
+
+    def __len__(self) -> int:
+        return len(self._table())
+
+
+ENVS: MutableMapping[str, EnvInfo] = _EnvTable()
+
+
+def _aliases() -> dict[str, str]:
+    return {alias: info.env_id for info in ENVS.values() for alias in info.aliases}
 
 
 def known_names() -> list[str]:
-    return sorted([*ALIASES, *ENVS])
+    return sorted([*_aliases(), *ENVS])
 
 
 def resolve_env(name: str) -> EnvInfo:
-    env_id = ALIASES.get(name, name)
+    env_id = _aliases().get(name, name)
     if env_id not in ENVS:
         raise UnknownEnvironment(name, known_names())
     return ENVS[env_id]
 
 
 def make_env(name: str, **kwargs: Any) -> gymnasium.Env[Any, Any]:
-    info = resolve_env(name)
-    importlib.import_module(info.module)  # registers the adapter's ids
+    info = _registered(name)
     return gymnasium.make(info.env_id, **kwargs)
+
+
+def _registered(name: str) -> EnvInfo:
+    """The env's info, its module imported and its id registered with gymnasium."""
+    info = resolve_env(name)
+    importlib.import_module(info.module)
+    info.register()
+    if info.env_id not in gymnasium.registry:
+        raise ConfigError(f"{info.env_id}: neither an entry point nor {info.module} registers it")
+    return info
 
 
 # Constructor annotations (strings under `from __future__ import annotations`) checked up front.
@@ -119,8 +121,7 @@ def check_env_kwargs(name: str, kwargs: dict[str, Any]) -> None:
     (an env that takes **kwargs, e.g. a real-simulator wrapper, accepts any)."""
     if not kwargs:
         return
-    info = resolve_env(name)
-    importlib.import_module(info.module)
+    info = _registered(name)
     entry = gymnasium.spec(info.env_id).entry_point
     factory: Any = load_env_creator(entry) if isinstance(entry, str) else entry
     params = inspect.signature(factory).parameters

@@ -19,7 +19,7 @@ from typing import Any
 
 from datafile import build_args, write_or_check
 
-from agent_runtime.envs import ALFRED_SPLITS
+from agent_runtime.adapters.eb_alfred import SPLITS as ALFRED_SPLITS
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "adapters" / "eb_alfred" / "data" / "alfred.json"

@@ -15,14 +15,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from agent_runtime.adapters.eb_alfred import SPLITS
 from agent_runtime.adapters.eb_alfred.data import AlfredData, load_data
 from agent_runtime.adapters.eb_alfred.expert import expert_plan
 from agent_runtime.adapters.eb_alfred.goals import goal_conditions
 from agent_runtime.adapters.eb_alfred.scene import build_scene
 from agent_runtime.adapters.eb_alfred.sim import KNIVES, AlfredOptions, AlfredSim, AlfState
-from agent_runtime.envs import ALFRED_SPLITS, parse_episode_id
+from agent_runtime.envs import parse_episode_id
 
-SPLITS = ALFRED_SPLITS
 MAX_EPISODE_STEPS = 30  # EBAlfEnv._max_episode_steps
 MAX_INVALID_ACTIONS = 10  # EBAlfEnv._max_invalid_actions
 OBS_MAX_CHARS = 4096

@@ -13,13 +13,12 @@ import random
 from dataclasses import dataclass, field
 from typing import Any
 
+from agent_runtime.adapters.eb_habitat import SPLITS as SPLITS
 from agent_runtime.adapters.eb_habitat.data import HabitatData
 from agent_runtime.adapters.eb_habitat.goals import substitute
 from agent_runtime.adapters.eb_habitat.sim import HabState
-from agent_runtime.envs import HABITAT_SPLITS
 from agent_runtime.envs import parse_episode_id as split_episode_id
 
-SPLITS = HABITAT_SPLITS
 EPISODES_PER_SPLIT = 50
 
 
