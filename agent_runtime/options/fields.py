@@ -233,14 +233,18 @@ class PolicyFields(_Options):
                 "api_key": self.api_key or os.environ.get("AGENT_API_KEY"),
                 **retry,
             }
+        shared = {
+            "model": self.model,
+            "base_url": self.base_url[0] if len(self.base_url) == 1 else list(self.base_url),
+            "api_key": self.api_key or os.environ.get("OPENAI_API_KEY"),
+            **retry,
+        }
         if name == "openai":
-            return {
-                "model": self.model,
-                "base_url": self.base_url[0] if len(self.base_url) == 1 else list(self.base_url),
-                "api_key": self.api_key or os.environ.get("OPENAI_API_KEY"),
-                **retry,
-            }
-        return {}
+            return shared
+        # Any other policy takes what its factory names of these (make_policy filters them), so
+        # a new backend needs no option of its own to get a model, a server and the retry policy;
+        # the scripted policies name none.
+        return {**shared, "max_model_len": self.max_model_len, "log_dir": out}
 
 
 class LogFields(_Options):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import inspect
 from typing import Any
 
 from agent_runtime.errors import UnknownPolicy
@@ -31,6 +32,15 @@ def registered() -> list[str]:
     return sorted(["http://HOST:PORT", *("replay:FILE" if n == "replay" else n for n in REGISTRY)])
 
 
+def _accepted(factory: Any, options: dict[str, Any]) -> dict[str, Any]:
+    """The backend options the factory declares (all of them if it takes **kwargs): a backend
+    names what it uses, and the scripted policies take none."""
+    params = inspect.signature(factory).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return options
+    return {k: v for k, v in options.items() if k in params}
+
+
 def make_policy(spec: str, inject_failures: float = 0.0, **options: Any) -> Policy:
     """Build a policy from `spec` ('expert', 'random', 'openai', 'replay:FILE')."""
     if spec.startswith(("http://", "https://")):
@@ -43,12 +53,8 @@ def make_policy(spec: str, inject_failures: float = 0.0, **options: Any) -> Poli
         raise UnknownPolicy(spec, registered())
     module_name, _, attr = REGISTRY[name].partition(":")
     factory = getattr(importlib.import_module(module_name), attr)
-    if name == "replay":
-        policy: Policy = factory(arg)
-    elif name in ("openai", "vllm", "llamacpp"):
-        policy = factory(**options)
-    else:
-        policy = factory()
+    args = (arg,) if arg else ()
+    policy: Policy = factory(*args, **_accepted(factory, options))
     return InjectPolicy(policy, inject_failures) if inject_failures > 0 else policy
 
 
