@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
 
-from agent_runtime.errors import ConfigError
+from agent_runtime.errors import ConfigError, PromptTemplateError
 from agent_runtime.resources import read_json
 
 PLANNING = ("missing_prerequisite", "wrong_action_sequence", "spatial_navigation")
@@ -97,10 +97,17 @@ def _as_tuple(value: Any) -> tuple[Any, ...]:
 
 @lru_cache(maxsize=16)
 def load_rules(family: str) -> RuleSet:
+    """The family's rules (`taxonomy_rules/<family>.json`). A family without a rules file (a
+    benchmark added without one) gets none: its failures all count as unclassified, and the run
+    still ends with its report."""
     try:
         raw = read_json("agent_runtime", f"taxonomy_rules/{family}.json")
-    except Exception as exc:
-        raise ConfigError(f"no failure taxonomy rules for {family!r}") from exc
+    except PromptTemplateError:
+        return RuleSet(family, {}, ())
+    except ValueError as exc:
+        raise ConfigError(
+            f"failure taxonomy rules for {family!r} are not valid JSON: {exc}"
+        ) from exc
     rules = []
     for r in raw["rules"]:
         if r["subtype"] not in (*PLANNING, *REASONING, "unclassified"):

@@ -169,7 +169,7 @@ ALFRED_CASES = [
 @pytest.mark.parametrize(("rule_id", "actions"), ALFRED_CASES, ids=[c[0] for c in ALFRED_CASES])
 def test_alfred_rule_on_real_feedback(rule_id, actions):
     from agent_runtime.adapters.eb_alfred.env import AlfredEnv, env_feedback
-    from tests.test_alfred import mini
+    from tests.adapters.eb_alfred.test_alfred import mini
 
     env = AlfredEnv()
     env.sim = mini()
@@ -197,3 +197,13 @@ def test_alfred_rules_for_harness_strings_the_sim_does_not_produce():
 def test_every_alfred_rule_has_a_case():
     covered = {c[0] for c in ALFRED_CASES} | {"put-rejected", "find-unreachable"}
     assert {r.id for r in ALFRED_RULES.rules} == covered
+
+
+def test_a_family_without_rules_counts_its_failures_as_unclassified():
+    rules = load_rules("no_such_family")
+    steps = [
+        {"episode_id": "base/0", "env_step": 0, "success": False, "action_name": "pick up x",
+         "feedback": "failed"},
+    ]  # fmt: skip
+    counts = failure_taxonomy(steps, rules)
+    assert rules.rules == () and counts["subtypes"]["unclassified"] == 1

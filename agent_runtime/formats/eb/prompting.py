@@ -21,21 +21,19 @@ from agent_runtime.resources import read_json, read_text
 PromptVariant = Literal["eb", "infuser"]
 ImagePosition = Literal["before", "after"]
 
+
 # Prompt families by benchmark: where the system prompts and in-context examples live.
-PROMPT_FAMILIES: dict[str, dict[str, str]] = {
-    "eb_habitat": {
-        "eb": "eb_habitat/system_prompt.txt",
-        "infuser": "eb_habitat/infuser_system_prompt.txt",
-        "examples": "eb_habitat/habitat_examples.json",
-    },
-    "eb_alfred": {
-        "eb": "eb_alfred/system_prompt.txt",
-        "infuser": "eb_alfred/infuser_system_prompt.txt",
-        "examples": "eb_alfred/alfred_examples.json",
-        # EB-ALFRED's long_horizon split uses its own examples (EV/eb_alfred_evaluator.py).
-        "examples:long_horizon": "eb_alfred/alfred_long_horizon_examples.json",
-    },
-}
+def prompt_family(name: str) -> dict[str, str]:
+    """The files of an EmbodiedBench prompt family (`prompts/<name>/family.json`): the system
+    prompt of each variant, the in-context examples, and per-split examples where a split has
+    its own. A new family is a folder of data; no code names it."""
+    try:
+        manifest: dict[str, str] = read_json("agent_runtime.prompts", f"{name}/family.json")
+    except PromptTemplateError as exc:
+        raise ConfigError(
+            f"no EmbodiedBench prompt family {name!r} (prompts/{name}/family.json)"
+        ) from exc
+    return {k: v for k, v in manifest.items() if not k.startswith("_")}
 
 
 @dataclass(frozen=True)
@@ -92,11 +90,7 @@ class EBPromptBuilder:
     split: str | None = None  # some families use per-split in-context examples
 
     def __post_init__(self) -> None:
-        if self.family not in PROMPT_FAMILIES:
-            raise ConfigError(
-                f"no prompt family {self.family!r}; known: {', '.join(sorted(PROMPT_FAMILIES))}"
-            )
-        files = PROMPT_FAMILIES[self.family]
+        files = prompt_family(self.family)
         self._system = read_text("agent_runtime.prompts", files[self.options.variant])
         examples = files.get(f"examples:{self.split}", files["examples"])
         self._examples: list[str] = list(read_json("agent_runtime.prompts", examples))
