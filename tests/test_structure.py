@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 from tests.conftest import REPO
 
 
@@ -36,3 +38,33 @@ def test_registered_env_ids():
     import agent_runtime.adapters as adapters
 
     assert set(adapters.REGISTERED_IDS) <= set(gymnasium.registry)
+
+
+@pytest.mark.slow
+def test_the_wheel_installs_only_agent_runtime(tmp_path):
+    """No generic top-level name (`adapters`, `prompts`, `server`) in the wheel; the adapters'
+    data, the prompt files and the taxonomy rules inside it."""
+    import shutil
+    import zipfile
+
+    ignore = shutil.ignore_patterns(".git", "build", "dist", "*.egg-info", "__pycache__", ".*cache")
+    src = tmp_path / "src"
+    shutil.copytree(REPO, src, symlinks=True, ignore=ignore)
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp_path), str(src)],
+        check=True,
+        capture_output=True,
+    )
+    (wheel,) = tmp_path.glob("*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    assert {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")} == {
+        "agent_runtime"
+    }
+    for wanted in (
+        "agent_runtime/adapters/eb_alfred/data/alfred.json",
+        "agent_runtime/prompts/eb_alfred/family.json",
+        "agent_runtime/prompts/vab_minecraft/system_prompt.txt",
+        "agent_runtime/taxonomy_rules/eb_habitat.json",
+        "agent_runtime/py.typed",
+    ):
+        assert wanted in names, wanted
