@@ -1,7 +1,8 @@
-"""EmbodiedBench's routes: a stateless decision (`/act`) and sessions that keep the history
-(`/sessions/*`); prompts rendered exactly as `agent-run` renders them, plans parsed and
-validated by the same code. Nothing here blocks the event loop: an env's default action list
-is read in a worker thread under a deadline, and a real simulator is never started."""
+"""The EmbodiedBench service behind its routes: a stateless decision (`/act`) and sessions that
+keep the history (`/sessions/*`); prompts rendered exactly as `agent-run` renders them, plans
+parsed and validated by the same code. Nothing here blocks the event loop: an env's default
+action list is read in a worker thread under a deadline, and a real simulator is never
+started."""
 
 from __future__ import annotations
 

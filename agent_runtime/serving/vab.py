@@ -1,7 +1,7 @@
-"""VisualAgentBench's routes: `/vab/act` (the finished turns and the new observation in, the
-reply post-processed as the harness would, and the validated call or the harness's message
-out) and `/vab/generate` (the harness's fine-tuned-agent protocol: a prompt_string and an
-image)."""
+"""The VisualAgentBench service behind its routes: `/vab/act` (the finished turns and the new
+observation in, the reply post-processed as the harness would, and the validated call or the
+harness's message out) and `/vab/generate` (the harness's fine-tuned-agent protocol: a
+prompt_string and an image)."""
 
 from __future__ import annotations
 
