@@ -69,6 +69,7 @@ async def _run(args: SynthOptions) -> dict[str, Any]:
         concurrency=args.concurrency,
         seed=args.seed,
         resume=args.resume,
+        n_shot=args.n_shot,
         description=args.saved(),
     )
     bar = None

@@ -40,6 +40,13 @@ class SynthOptions(LogFields):
         "expert",
         description="trajectories from the simulator's expert, or (EB-ALFRED) the record's plan",
     )
+    n_shot: int = Field(
+        10,
+        ge=0,
+        le=100,
+        description="in-context examples in the inputs' serving prompt (evaluate with the same "
+        "agent-run --n-shot)",
+    )
     model: str | None = Field(
         None, description="LLM for --annotator/--injector llm (OpenAI-compatible)"
     )

@@ -37,6 +37,7 @@ class SynthConfig:
     concurrency: int = 4
     seed: int = 0
     resume: bool = False
+    n_shot: int = 10  # in-context examples of the serving prompt (EmbodiedBench envs)
     description: dict[str, Any] = field(default_factory=dict)
 
 

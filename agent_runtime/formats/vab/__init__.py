@@ -63,10 +63,15 @@ class VABFormat(LoopFormat):
         return replies.inject(generation, ctx, rng)
 
     def check_synth_options(self, o: SynthOptions) -> None:
-        if o.source != "expert" or o.layout != "serving" or o.guidance != "expert":
+        if (
+            o.source != "expert"
+            or o.layout != "serving"
+            or o.guidance != "expert"
+            or o.n_shot != 10
+        ):
             raise ConfigError(
-                "--source, --layout and --guidance apply to EmbodiedBench envs; VAB examples "
-                "are the harness's conversations"
+                "--source, --layout, --guidance and --n-shot apply to EmbodiedBench envs; VAB "
+                "examples are the harness's conversations"
             )
 
     def synth_roles(self, options: SynthOptions, llm: Policy | None) -> tuple[Any, Any]:

@@ -58,7 +58,7 @@ async def synthesize_episode(
     if "skipped" in summary:
         return summary, [], rejections
     examples = [
-        success_example(traj, t, await annotator.expert(traj, t, rejections), family)
+        success_example(traj, t, await annotator.expert(traj, t, rejections), family, config.n_shot)
         for t in range(len(traj.steps))
     ]
     eligible = range(1, len(traj.steps) - 1)  # never the first or the last step (appendix G.1)
@@ -88,6 +88,7 @@ async def synthesize_episode(
                     "injector": cand.source,
                     "injector_reasoning": cand.reasoning,
                 },
+                config.n_shot,
             )
         )
         summary["failures"] += 1

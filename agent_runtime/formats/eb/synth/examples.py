@@ -13,15 +13,19 @@ from agent_runtime.synth.examples import Example
 from agent_runtime.synth.records import Annotation
 
 
-def _builder(family: str, split: str) -> EBPromptBuilder:
-    # The INFUSER prompt the runtime serves with (`--prompt infuser`); text-only simulators.
-    return EBPromptBuilder(family, PromptOptions(variant="infuser", language_only=True), split)
+def _builder(family: str, split: str, n_shot: int) -> EBPromptBuilder:
+    # The INFUSER prompt the runtime serves with (`--prompt infuser --n-shot N`); text-only
+    # simulators.
+    options = PromptOptions(variant="infuser", n_shot=n_shot, language_only=True)
+    return EBPromptBuilder(family, options, split)
 
 
-def success_example(traj: Trajectory, t: int, annotation: Annotation, family: str) -> Example:
+def success_example(
+    traj: Trajectory, t: int, annotation: Annotation, family: str, n_shot: int = 10
+) -> Example:
     """x = (g, h_t), y = (r_t, a*[t:T])  (eqs. 5, 6)."""
     history = [HistoryEntry(s.action_id, s.feedback) for s in traj.steps[:t]]
-    text = _builder(family, traj.split).render_text(traj.instruction, traj.actions, history)
+    text = _builder(family, traj.split, n_shot).render_text(traj.instruction, traj.actions, history)
     return Example(
         "success",
         traj.env,
@@ -43,6 +47,7 @@ def failure_example(
     guidance: bool,
     layout: str,
     injected: dict[str, Any],
+    n_shot: int = 10,
 ) -> Example:
     """x = (g, h_fail, a_fail, o_fail[, a*_fail]), y = (r_recovery, a*[t_fail:T])  (eqs. 7, 8)."""
     if layout == "paper":
@@ -52,7 +57,9 @@ def failure_example(
     else:
         history = [HistoryEntry(s.action_id, s.feedback) for s in traj.steps[:t]]
         history.append(HistoryEntry(failure.action_id, failure.feedback))
-        text = _builder(family, traj.split).render_text(traj.instruction, traj.actions, history)
+        text = _builder(family, traj.split, n_shot).render_text(
+            traj.instruction, traj.actions, history
+        )
         if guidance:
             text += prompts.guidance_block(failure.recovery, traj.actions)
     return Example(
