@@ -34,6 +34,7 @@ from agent_runtime.options import (
     RunOptions,
     ServeOptions,
     SynthOptions,
+    TrainOptions,
 )
 from agent_runtime.policies import make_policy
 from agent_runtime.policies.base import Generation, GenerationRequest, Policy, PolicyContext
@@ -72,6 +73,7 @@ __all__ = [
     "ServeOptions",
     "StepRecord",
     "SynthOptions",
+    "TrainOptions",
     "__version__",
     "aevaluate",
     "constrained_plan_schema",

@@ -23,7 +23,7 @@ PUBLIC = {
     "Generation", "GenerationRequest", "HistoryEntry", "MissingDependency", "ParseResult",
     "PlanParseError", "Policy", "PolicyContext", "PromptCommandOptions", "PromptOptions",
     "ResultsError", "RunConfig", "RunOptions", "RunOutcome", "RunResult", "ServeOptions",
-    "StepRecord", "SynthOptions", "__version__", "aevaluate", "constrained_plan_schema",
+    "StepRecord", "SynthOptions", "TrainOptions", "__version__", "aevaluate", "constrained_plan_schema",
     "embodied_planning_schema", "evaluate", "make_env", "make_policy", "parse_plan",
     "resolve_env", "run_episode", "run_episodes",
 }  # fmt: skip

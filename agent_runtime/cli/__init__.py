@@ -1,6 +1,7 @@
 """The commands, one module each, every one built from its options model (agent_runtime.options):
 `agent-run` (run.py), `agent-prompt` (prompt.py), `agent-report` (report.py), `agent-synth`
-(synth.py), `agent-model` (model.py). `agent-serve` is the server's own (agent_runtime.serving).
+(synth.py), `agent-train` (train.py), `agent-model` (model.py). `agent-serve` is the server's
+own (agent_runtime.serving).
 """
 
 from agent_runtime.cli.prompt import parse_prompt_options, prompt_main, prompt_parser

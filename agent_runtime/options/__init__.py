@@ -23,6 +23,7 @@ from agent_runtime.options.prompt import PromptCommandOptions
 from agent_runtime.options.run import RunOptions
 from agent_runtime.options.serve import ServeOptions
 from agent_runtime.options.synth import SynthOptions
+from agent_runtime.options.train import TrainOptions
 
 __all__ = [
     "LOCAL_ENGINES",
@@ -37,5 +38,6 @@ __all__ = [
     "SchemaMode",
     "ServeOptions",
     "SynthOptions",
+    "TrainOptions",
     "expand_base_urls",
 ]
