@@ -176,6 +176,23 @@ def build_options(model: type[M], given: Mapping[str, Any], *layers: Mapping[str
         raise ConfigError(describe_errors(exc, model)) from None
 
 
+def command_parser(
+    prog: str, description: str | None, model: type[BaseModel]
+) -> argparse.ArgumentParser:
+    """A command's parser: `--config FILE` and one flag per field of its options model."""
+    ap = argparse.ArgumentParser(prog=prog, description=description)
+    add_config_argument(ap)
+    add_model_arguments(ap, model)
+    return ap
+
+
+def parse_command(ap: argparse.ArgumentParser, model: type[M], argv: list[str] | None) -> M:
+    """The options of one invocation: the flags given over the `--config` file."""
+    args = ap.parse_args(argv)
+    layers = [read_config_file(args.config)] if args.config is not None else []
+    return build_options(model, given_options(args, model), *layers)
+
+
 def _names(model: type[BaseModel]) -> set[str]:
     names = set(model.model_fields)
     names |= {f.alias for f in model.model_fields.values() if f.alias}

@@ -8,13 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from agent_runtime.cli_args import (
-    add_config_argument,
-    add_model_arguments,
-    build_options,
-    given_options,
-    read_config_file,
-)
+from agent_runtime.cli_args import command_parser, parse_command
 from agent_runtime.envs import (
     check_episode_id,
     resolve_env,
@@ -27,18 +21,13 @@ from agent_runtime.options import PromptCommandOptions
 
 
 def prompt_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
-        prog="agent-prompt", description="Print the exact prompt text of one call."
+    return command_parser(
+        "agent-prompt", "Print the exact prompt text of one call.", PromptCommandOptions
     )
-    add_config_argument(ap)
-    add_model_arguments(ap, PromptCommandOptions)
-    return ap
 
 
 def parse_prompt_options(argv: list[str] | None = None) -> PromptCommandOptions:
-    args = prompt_parser().parse_args(argv)
-    layers = [read_config_file(args.config)] if args.config is not None else []
-    return build_options(PromptCommandOptions, given_options(args, PromptCommandOptions), *layers)
+    return parse_command(prompt_parser(), PromptCommandOptions, argv)
 
 
 def prompt_main(argv: list[str] | None = None) -> int:

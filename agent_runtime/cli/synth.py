@@ -10,13 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from agent_runtime import logs
-from agent_runtime.cli_args import (
-    add_config_argument,
-    add_model_arguments,
-    build_options,
-    given_options,
-    read_config_file,
-)
+from agent_runtime.cli_args import command_parser, parse_command
 from agent_runtime.envs import episode_ids, resolve_env
 from agent_runtime.errors import AgentRuntimeError
 from agent_runtime.formats import format_of
@@ -27,16 +21,11 @@ from agent_runtime.synth.pipeline import SynthConfig, synthesize
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="agent-synth", description=__doc__)
-    add_config_argument(ap)
-    add_model_arguments(ap, SynthOptions)
-    return ap
+    return command_parser("agent-synth", __doc__, SynthOptions)
 
 
 def parse_options(argv: list[str] | None = None) -> SynthOptions:
-    args = parser().parse_args(argv)
-    layers = [read_config_file(args.config)] if args.config is not None else []
-    return build_options(SynthOptions, given_options(args, SynthOptions), *layers)
+    return parse_command(parser(), SynthOptions, argv)
 
 
 def _cache_dir(args: SynthOptions) -> Path:

@@ -11,13 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from agent_runtime import logs
-from agent_runtime.cli_args import (
-    add_config_argument,
-    add_model_arguments,
-    build_options,
-    given_options,
-    read_config_file,
-)
+from agent_runtime.cli_args import command_parser, parse_command
 from agent_runtime.errors import AgentRuntimeError, ConfigError
 from agent_runtime.options.train import TrainOptions
 from agent_runtime.train import data, outdir
@@ -26,16 +20,11 @@ PROG = "agent-train"
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__)
-    add_config_argument(ap)
-    add_model_arguments(ap, TrainOptions)
-    return ap
+    return command_parser(PROG, __doc__, TrainOptions)
 
 
 def parse_options(argv: list[str] | None = None) -> TrainOptions:
-    args = parser().parse_args(argv)
-    layers = [read_config_file(args.config)] if args.config is not None else []
-    return build_options(TrainOptions, given_options(args, TrainOptions), *layers)
+    return parse_command(parser(), TrainOptions, argv)
 
 
 def base_model(name: str) -> tuple[str, dict[str, Any]]:

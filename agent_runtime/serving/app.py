@@ -25,13 +25,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from agent_runtime import __version__, logs
-from agent_runtime.cli_args import (
-    add_config_argument,
-    add_model_arguments,
-    build_options,
-    given_options,
-    read_config_file,
-)
+from agent_runtime.cli_args import command_parser, parse_command
 from agent_runtime.errors import (
     AgentRuntimeError,
     BackendError,
@@ -173,19 +167,15 @@ def _install_error_handlers(app: FastAPI) -> None:
 
 # -- agent-serve --------------------------------------------------------------------------------
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
-        prog="agent-serve",
-        description="Serve a policy over HTTP: /act, sessions, /vab/*, /v1/chat/completions.",
+    return command_parser(
+        "agent-serve",
+        "Serve a policy over HTTP: /act, sessions, /vab/*, /v1/chat/completions.",
+        ServeOptions,
     )
-    add_config_argument(ap)
-    add_model_arguments(ap, ServeOptions)
-    return ap
 
 
 def parse_serve_options(argv: list[str] | None = None) -> ServeOptions:
-    args = parser().parse_args(argv)
-    layers = [read_config_file(args.config)] if args.config is not None else []
-    return build_options(ServeOptions, given_options(args, ServeOptions), *layers)
+    return parse_command(parser(), ServeOptions, argv)
 
 
 def _check_port(host: str, port: int) -> None:
