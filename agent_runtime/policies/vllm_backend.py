@@ -12,6 +12,7 @@ from __future__ import annotations
 import asyncio
 import base64
 import binascii
+import contextlib
 import io
 import json
 import os
@@ -256,6 +257,12 @@ class VLLMPolicy:
             shutdown = getattr(self._engine, "shutdown", None)
             if callable(shutdown):
                 shutdown()
+                # vLLM keeps references to the engine past this point, so its __del__ calls
+                # shutdown() again during interpreter teardown, when vLLM's module globals are
+                # already None ("Exception ignored in AsyncLLM.__del__ ... TypeError"). It has
+                # been shut down: the second call has nothing left to do.
+                with contextlib.suppress(AttributeError, TypeError):
+                    self._engine.shutdown = lambda *args, **kwargs: None
             self._engine = None
             import gc
 
