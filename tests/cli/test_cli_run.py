@@ -76,6 +76,9 @@ def test_injected_failures_are_recorded_and_recovered(tmp_path):
     steps = read_jsonl(out / "steps.jsonl")
     injected = [st for st in steps if st["injected"]]
     assert {st["injected"]["kind"] for st in injected} >= {"wrong_object", "missing_prerequisite"}
+    # marked on the step that ran the replacement, once per injection
+    assert all(st["action_name"] == st["injected"]["replacement"] for st in injected)
+    assert len(injected) == s["injected_failures"]
     failed = [st for st in steps if st["success"] is False]
     assert failed and all(st["feedback"].startswith("Last action is invalid.") for st in failed)
 

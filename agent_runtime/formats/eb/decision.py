@@ -105,11 +105,16 @@ class Decision:
                 "finish_reason": self.generation.finish_reason,
                 "usage": UsageRecord(**dataclasses.asdict(usage)) if usage else None,
             }
+        # The injection replaced one action of the plan: it goes on that action's step only, so
+        # a step marked injected is the step that ran the replacement.
+        injected = self.generation.metadata.get("injected")
+        if injected and fields.get("plan_index") != injected.get("index"):
+            injected = None
         return StepRecord(
             planner_step=self.planner_step,
             prompt_sha256=self.prompt.sha256,
             status=status,
-            injected=self.generation.metadata.get("injected"),
+            injected=injected,
             **head,
             **fields,
         )
