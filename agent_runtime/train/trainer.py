@@ -184,10 +184,13 @@ def train(
         for chat in chats
     ]
     dataset = datasets.Dataset.from_list(rows)
-    # Full fine-tuning keeps float32 master weights under mixed precision; LoRA's frozen base
-    # can sit in the compute dtype.
+    # Full fine-tuning keeps float32 master weights under mixed precision. LoRA's frozen base
+    # sits in the compute dtype only when that is the dtype it is stored in: loading a float32
+    # base in bf16 would round every frozen weight, and the merged checkpoint would carry the
+    # rounding into weights training never touched.
     half = {"bf16": "bfloat16", "fp16": "float16"}.get(precision)
-    load_dtype = half if opts.method == "lora" and half else "float32"
+    lora_in_half = opts.method == "lora" and half is not None and _base_dtype(model_path) == half
+    load_dtype = half if lora_in_half and half else "float32"
     model = transformers.AutoModelForCausalLM.from_pretrained(
         model_path, dtype=_dtype(load_dtype, torch)
     )

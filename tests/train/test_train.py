@@ -345,6 +345,39 @@ def test_train_resume_and_serve_the_checkpoint_in_vllm(synth_out, tmp_path, monk
     assert summary["backend"]["model"] == str(out) and summary["decoding"]["constrained"] is True
 
 
+@pytest.mark.vllm
+@needs_train
+@library_warnings
+def test_lora_is_merged_into_a_plain_checkpoint(synth_out, tmp_path):
+    """--method lora: adapters trained and merged, so the folder is the base architecture with
+    changed weights and no adapter files (what vLLM loads as any model folder)."""
+    import torch
+    import transformers
+
+    from agent_runtime.models import resolve_model
+
+    out = tmp_path / "lora"
+    args = [
+        "--data", str(synth_out), "--out", str(out), "--method", "lora", "--lora-rank", "4",
+        "--max-examples", "2", "--batch-size", "1", "--max-steps", "2", "--learning-rate", "1e-2",
+        "--warmup-ratio", "0", "--precision", "bf16", "--no-progress",
+    ]  # fmt: skip
+    assert train_main(args) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"config.json", "model.safetensors", "tokenizer.json"} <= names
+    assert not {n for n in names if n.startswith("adapter_")}, names
+    base_path = resolve_model("smollm2")
+    base = transformers.AutoModelForCausalLM.from_pretrained(base_path, dtype=torch.float32)
+    merged = transformers.AutoModelForCausalLM.from_pretrained(str(out), dtype=torch.float32)
+    assert type(merged) is type(base)
+    b, m = base.state_dict(), merged.state_dict()
+    assert set(m) == set(b)  # no lora_A / lora_B left
+    changed = [k for k in b if not torch.equal(b[k], m[k])]
+    assert changed and all("proj" in k for k in changed), changed[:5]
+    done = json.loads((out / outdir.DONE_FILE).read_text())
+    assert done["steps"] == 2
+
+
 # -- the benchmark's figures --------------------------------------------------------------------
 def test_the_benchmarks_figures_match_the_runs_own_summary(tmp_path):
     """bench_infuser_effect.py's headline table, on a real (expert policy) run: the success
